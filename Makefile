@@ -1,0 +1,37 @@
+# morpholander-jax. `make test` and `make train` set everything up on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+GPU ?= 0
+EXTRA := $(if $(filter 1,$(GPU)),test$(comma)cuda,test)
+comma := ,
+WORLDS ?= 1,16,64,256
+
+.PHONY: install test test-all bench demo train clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[$(EXTRA)]"
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -m ""
+
+bench: $(STAMP)
+	$(PY) -m morpholander_jax bench --worlds $(WORLDS)
+
+demo: $(STAMP)
+	$(PY) -m morpholander_jax demo --out runs/demo
+
+# Issue B replaces this with PPO training; until then it runs the scripted scene demo.
+train: demo
+
+clean:
+	rm -rf $(VENV) .jax_cache runs

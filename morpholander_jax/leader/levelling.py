@@ -1,0 +1,110 @@
+"""The paper's Algorithm 1: load-feedback levelling of the four legs.
+
+Every `sample_period` s each leg's shoulder load F~ (servo torque as % of stall, positive when
+the leg pushes its foot down, i.e. carries weight) is sampled; F is the mean of the samples of
+the last `window` s. If raise_band[0] <= F <= raise_band[1] the leg's set-point x rises by
+`raise_step` (clamped at x_max); if lower_band[0] <= F <= lower_band[1] it falls by `lower_step`
+(clamped at 0). x in [0, x_max] lifts the foot by 0..`max_lift` m along a vertical line (in the
+base frame) through inverse kinematics. All legs and worlds run the same arithmetic: sampling
+ticks are selected with `jnp.where`, never with Python branches.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from morpholander_jax.config import require
+from morpholander_jax.leader.kinematics import LegGeometry, leg_ik
+
+
+@dataclasses.dataclass(frozen=True)
+class LevellingConfig:
+    enabled: bool = True
+    start_time: float = 1.0  # s after reset: let the touchdown transient settle first
+    sample_period: float = 0.05  # s (paper: load read every 0.05 s)
+    window: float = 0.15  # s (paper: averaged over the last 0.15 s)
+    raise_band: tuple[float, float] = (5.0, 15.0)  # % of stall torque
+    raise_step: float = 10.0
+    lower_band: tuple[float, float] = (-9.0, -4.0)
+    lower_step: float = 5.0
+    x_max: float = 100.0
+    max_lift: float = 0.10  # m at x = x_max (paper: 10 cm in 100 segments)
+    foot_offset: float = 0.035  # m, foot centre outside the shoulder axis (radial)
+    stance_depth: float = 0.16  # m, foot centre below the shoulder axis at x = 0
+
+    def validate(self):
+        require(self.start_time >= 0, "start_time", f"must be >= 0, got {self.start_time}")
+        require(self.sample_period > 0, "sample_period", f"must be > 0, got {self.sample_period}")
+        require(self.window >= self.sample_period, "window", "must be >= sample_period")
+        require(self.raise_band[0] <= self.raise_band[1], "raise_band", "needs low <= high")
+        require(self.lower_band[0] <= self.lower_band[1], "lower_band", "needs low <= high")
+        require(self.x_max > 0 and self.max_lift >= 0, "x_max", "x_max must be > 0 and max_lift >= 0")
+        require(self.stance_depth > self.max_lift, "stance_depth", "must exceed max_lift")
+
+    def window_samples(self) -> int:
+        return max(1, round(self.window / self.sample_period))
+
+    def sample_ticks(self, physics_hz: int) -> int:
+        ticks = self.sample_period * physics_hz
+        require(abs(ticks - round(ticks)) < 1e-9 and round(ticks) >= 1, "sample_period",
+                f"{self.sample_period} s is not a whole number of {physics_hz} Hz physics ticks")
+        return round(ticks)
+
+
+@struct.dataclass
+class LevellingState:
+    x: jax.Array  # [4] set-points in [0, x_max]
+    samples: jax.Array  # [4, window_samples] last load samples, % of stall
+    tick: jax.Array  # int32 physics ticks since reset
+
+
+def init_levelling(cfg: LevellingConfig, x0: float = 0.0) -> LevellingState:
+    return LevellingState(
+        x=jnp.full((4,), x0, jnp.float32),
+        samples=jnp.zeros((4, cfg.window_samples()), jnp.float32),
+        tick=jnp.zeros((), jnp.int32),
+    )
+
+
+def shoulder_load(actuator_force: jax.Array, stall_torque: jax.Array) -> jax.Array:
+    """Load in % of stall, positive when the shoulder pushes the foot down.
+
+    The shoulder axis is u x w, so the ground lifting the foot is a positive joint torque and the
+    servo holds it with a negative one; hence the minus sign.
+    """
+    return -100.0 * actuator_force / stall_torque
+
+
+def update_setpoint(cfg: LevellingConfig, x: jax.Array, load: jax.Array) -> jax.Array:
+    """One Algorithm-1 decision for each leg: x [4], mean load F [4] -> new x [4]."""
+    up = (load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1])
+    down = (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1])
+    x = jnp.where(up, jnp.minimum(x + cfg.raise_step, cfg.x_max), x)
+    return jnp.where(down, jnp.maximum(x - cfg.lower_step, 0.0), x)
+
+
+def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState, load: jax.Array) -> LevellingState:
+    """Advance one physics tick; on sampling ticks record `load` [4] and apply Algorithm 1.
+
+    Decisions start `start_time` after reset; loads are recorded from the first tick.
+    """
+    sample_ticks = cfg.sample_ticks(physics_hz)
+    active = state.tick >= round(cfg.start_time * physics_hz)
+    sample = (state.tick % sample_ticks) == 0
+    samples = jnp.where(sample, jnp.concatenate([state.samples[:, 1:], load[:, None]], axis=1), state.samples)
+    filled = jnp.minimum(state.tick // sample_ticks + 1, samples.shape[1])
+    # Average only the samples taken so far, so the first decisions see real loads, not zeros.
+    mask = jnp.arange(samples.shape[1]) >= samples.shape[1] - filled
+    mean = jnp.sum(jnp.where(mask, samples, 0.0), axis=1) / filled
+    x = jnp.where(sample & active & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
+    return LevellingState(x=x, samples=samples, tick=state.tick + 1)
+
+
+def leg_targets(cfg: LevellingConfig, geom: LegGeometry, x: jax.Array) -> jax.Array:
+    """Joint targets [4, 3] (shoulder, hip, knee) that lift each foot by x/x_max * max_lift."""
+    lift = x / cfg.x_max * cfg.max_lift
+    q_shoulder, q_knee = leg_ik(geom, jnp.full_like(lift, cfg.foot_offset), -cfg.stance_depth + lift)
+    return jnp.stack([q_shoulder, jnp.zeros_like(lift), q_knee], axis=-1)

@@ -1,0 +1,1 @@
+"""Simulation layer: MJCF models, scene assembly, name-based indices, terrain, MJX stepping."""

@@ -1,0 +1,95 @@
+"""Algorithm 1 decisions on hand-made load sequences, and the leg IK."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from morpholander_jax.leader import LegGeometry, leg_fk, leg_ik
+from morpholander_jax.leader.levelling import (LevellingConfig, init_levelling, leg_targets, levelling_step,
+                                               shoulder_load, update_setpoint)
+from morpholander_jax.sim import scene
+
+CFG = LevellingConfig(start_time=0.0)
+HZ = 500
+
+
+@pytest.fixture(scope="module")
+def geom():
+    model = scene.load_model(2)
+    return LegGeometry.from_model(model, scene.SceneIndex.from_model(model))
+
+
+def test_thresholds_hand_values():
+    x = jnp.array([0.0, 50.0, 95.0, 3.0, 50.0, 50.0, 50.0, 50.0])
+    load = jnp.array([5.0, 15.0, 10.0, -9.0, -4.0, 4.99, 15.01, -3.99])
+    got = update_setpoint(CFG, x, load)
+    # in band raise +10 (clamped at 100), in band lower -5 (clamped at 0), outside: unchanged
+    np.testing.assert_array_equal(got, [10.0, 60.0, 100.0, 0.0, 45.0, 50.0, 50.0, 50.0])
+
+
+def test_sampling_and_window_average():
+    """Decisions every 25 ticks on the mean of the last 3 samples (0.05 s, 0.15 s at 500 Hz)."""
+    state = init_levelling(CFG)
+    step = jax.jit(lambda st, ld: levelling_step(CFG, HZ, st, ld))
+    history = []
+    # Leg 0 reads 12 % for the first 2 samples then 0: mean over the window drops out of band
+    # only once both 12s left the last-3 window... leg 1 reads 6 % always, leg 2 -6 %, leg 3 30 %.
+    for tick in range(8 * 25):
+        sample_idx = tick // 25
+        l0 = 12.0 if sample_idx < 2 else 0.0
+        state = step(state, jnp.array([l0, 6.0, -6.0, 30.0]))
+        history.append(np.asarray(state.x))
+    history = np.array(history)
+    # x changes only on sampling ticks
+    changes = np.nonzero(np.any(np.diff(history, axis=0) != 0, axis=1))[0] + 1
+    assert set(changes % 25) == {0}
+    per_sample = history[::25]
+    # leg 0: means 12, 12, 8, 4 (0,12,12 / 3 = 8 in band; 0,0,12 -> 4 out) -> raised 3 times
+    np.testing.assert_array_equal(per_sample[:, 0], [10, 20, 30, 30, 30, 30, 30, 30])
+    np.testing.assert_array_equal(per_sample[:, 1], np.minimum(10 * np.arange(1, 9), 100))
+    np.testing.assert_array_equal(per_sample[:, 2], np.zeros(8))  # lowering clamps at 0
+    np.testing.assert_array_equal(per_sample[:, 3], np.zeros(8))  # 30 %: motion, ignored
+
+
+def test_start_time_holds_decisions():
+    cfg = LevellingConfig(start_time=0.2)
+    step = jax.jit(lambda st, ld: levelling_step(cfg, HZ, st, ld))
+    state = init_levelling(cfg)
+    for _ in range(99):
+        state = step(state, jnp.full(4, 10.0))
+    assert float(state.x[0]) == 0.0
+    for _ in range(2):
+        state = step(state, jnp.full(4, 10.0))
+    assert float(state.x[0]) == 10.0  # the decision at tick 100 (0.2 s)
+
+
+def test_load_sign():
+    # The shoulder holding the ground's upward push applies a negative joint torque: positive load.
+    np.testing.assert_allclose(shoulder_load(jnp.array([-0.1, 0.25]), jnp.array([2.5, 2.5])), [4.0, -10.0])
+
+
+def test_ik_round_trip_on_vertical_line(geom):
+    lift = jnp.linspace(0.0, CFG.max_lift, 21)
+    u = jnp.full_like(lift, CFG.foot_offset)
+    w = -CFG.stance_depth + lift
+    q1, q2 = leg_ik(geom, u, w)
+    fu, fw = leg_fk(geom, q1, q2)
+    assert float(jnp.max(jnp.abs(fu - u))) < 1e-3 and float(jnp.max(jnp.abs(fw - w))) < 1e-3
+    assert bool(jnp.all(q2 < 0))  # knee-up branch
+
+
+def test_leg_targets_match_mujoco_fk(geom):
+    """Setting the IK targets in C MuJoCo puts every foot on its vertical line, 0..10 cm up."""
+    import mujoco
+    model = scene.load_model(2)
+    ix = scene.SceneIndex.from_model(model)
+    data = mujoco.MjData(model)
+    for x in (0.0, 40.0, 100.0):
+        data.qpos[ix.leg_qpos] = np.asarray(leg_targets(CFG, geom, jnp.full(4, x)))
+        mujoco.mj_kinematics(model, data)
+        base = data.xpos[ix.leader_body]
+        foot = data.site_xpos[ix.foot_site] - base
+        shoulder = np.array(geom.shoulder_pos)
+        radial = np.linalg.norm(foot[:, :2], axis=1) - np.linalg.norm(shoulder[:, :2], axis=1)
+        np.testing.assert_allclose(radial, CFG.foot_offset, atol=1e-3)
+        np.testing.assert_allclose(foot[:, 2] - shoulder[:, 2], -CFG.stance_depth + x / 100 * CFG.max_lift, atol=1e-3)

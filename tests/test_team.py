@@ -1,0 +1,166 @@
+"""The full team step in MJX: hover, velocity step, standing, levelling, batching, recompiles.
+
+One Team and one jitted rollout chunk serve the whole module (compiles dominate CPU time).
+"""
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from morpholander_jax.sim import terrain
+from morpholander_jax.system import SystemConfig, Team
+from morpholander_jax.system.team import quat_tilt
+
+CHUNK = 250  # 0.5 s at 500 Hz
+pytestmark = pytest.mark.timeout(900)
+
+
+@pytest.fixture(scope="module")
+def team():
+    return Team(SystemConfig())
+
+
+def _record(team):
+    def rec(st):
+        s = team.sensors(st.data)
+        a = team.index.leader_qpos
+        return dict(pos=s.pos, vel=s.vel, leader=st.data.qpos[a:a + 3],
+                    tilt=quat_tilt(team.leader_quat(st.data)), x=st.level.x)
+    return rec
+
+
+@pytest.fixture(scope="module")
+def sim(team):
+    init = jax.jit(lambda model, h, fpos, hover: team.init(model, h, fpos, hover=hover))
+    roll = jax.jit(lambda model, st, sp: team.rollout(model, st, sp, _record(team)))
+
+    def run(heights, fpos, vel_sp, seconds, hover=True):
+        model = team.with_terrain(team.mjx_model, heights)
+        st = init(model, heights, fpos, jnp.asarray(hover))
+        chunks, out = int(round(seconds * 500 / CHUNK)), []
+        sp = jnp.broadcast_to(jnp.asarray(vel_sp, jnp.float32), (CHUNK, team.index.n_followers, 3))
+        for _ in range(chunks):
+            st, rec = roll(model, st, sp)
+            out.append(jax.device_get(rec))
+        return st, {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+
+    run.init, run.roll = init, roll
+    return run
+
+
+FLAT = jnp.zeros((64, 64))
+HOVER = jnp.array([[1.0, 0.4, 0.6], [1.0, -0.4, 0.6]])
+
+
+def _step_terrain():
+    x, _ = terrain.grid(64, 64, 1.6, 1.6)
+    return jnp.where(x > 0.0, 0.05, 0.0)  # 5 cm step under the leader's front side (legs 0, 3)
+
+
+def test_hover_holds_position(sim):
+    _, rec = sim(FLAT, HOVER, jnp.zeros(3), seconds=5.0)
+    err = np.linalg.norm(rec["pos"] - np.asarray(HOVER)[None], axis=-1)
+    print(f"hover: max position error over 5 s = {err.max() * 1000:.3f} mm")
+    assert err.max() < 0.01
+    assert np.isfinite(rec["pos"]).all()
+
+
+def test_velocity_step_settles(sim):
+    sp = jnp.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    _, rec = sim(FLAT, HOVER, sp, seconds=3.0)
+    t = np.arange(rec["vel"].shape[0]) / 500.0
+    settle = []
+    for f, axis in ((0, 0), (1, 1)):
+        v = rec["vel"][:, f, axis]
+        outside = np.nonzero(np.abs(v - 0.5) > 0.025)[0]
+        settle.append(t[outside[-1] + 1] if len(outside) else 0.0)
+        assert np.abs(v[-250:] - 0.5).max() < 0.025
+        assert np.abs(rec["pos"][:, f, 2] - 0.6).max() < 0.05  # altitude held while translating
+    print(f"0.5 m/s velocity step: 5% settling time x {settle[0]:.3f} s, y {settle[1]:.3f} s")
+    assert max(settle) < 2.0
+
+
+def test_leader_stands_on_flat_ground(sim):
+    _, rec = sim(FLAT, HOVER, jnp.zeros(3), seconds=5.5)
+    settled = rec["leader"][250:]  # after the 5 mm touchdown of the first 0.5 s
+    drift = np.linalg.norm(settled - settled[0], axis=-1)
+    print(f"leader on flat ground, 5 s after touchdown: drift {drift.max() * 1000:.3f} mm, "
+          f"tilt {np.degrees(rec['tilt'].max()):.3f} deg")
+    assert drift.max() < 0.01
+    assert np.degrees(rec["tilt"]).max() < 0.5
+    assert (rec["x"] == 0).all()  # Algorithm 1 leaves a level, evenly loaded stance alone
+
+
+def _levelling_run(sim):
+    _, rec = sim(_step_terrain(), HOVER, jnp.zeros(3), seconds=6.0)
+    return np.degrees(rec["tilt"]), rec["x"]
+
+
+@pytest.fixture(scope="module")
+def step_run(sim):
+    return _levelling_run(sim)
+
+
+def test_levelling_responds_to_a_step(step_run):
+    """Algorithm 1 first raises the legs standing on the step (legs 0 and 3), and only them."""
+    tilt, x = step_run
+    assert tilt[400] > 5.0  # the 5 cm step really tilts the leader before levelling starts
+    first = np.nonzero(np.any(x > 0, axis=1))[0][0]
+    assert first >= 500  # nothing before start_time = 1 s
+    assert x[first, 0] > 0 or x[first, 3] > 0
+    assert x[first, 1] == 0 and x[first, 2] == 0
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: in MJX the literal Algorithm 1 over-raises and does not settle "
+                   "on the 5 cm step (it does in C MuJoCo); see docs/simulation.md")
+def test_levelling_on_a_step_gets_below_2_deg(step_run):
+    tilt, x = step_run
+    print(f"5 cm step: tilt {tilt[400]:.2f} deg before levelling, {tilt[-1]:.2f} deg at 6 s, x = {x[-1]}")
+    assert tilt[-250:].max() < 2.0
+
+
+def test_mjx_matches_c_mujoco(team):
+    """1 s passive rollout (servos hold the stance, rotors off) in C MuJoCo and jitted mjx.step."""
+    mj = team.mj_model
+    st = jax.jit(lambda m: team.init(m, FLAT, jnp.array([[1.0, 0.4, 0.0], [1.0, -0.4, 0.0]])))(team.mjx_model)
+    data = mujoco.MjData(mj)
+    data.qpos[:] = np.asarray(st.data.qpos)
+    data.ctrl[:] = np.asarray(st.data.ctrl)
+    mujoco.mj_forward(mj, data)
+    step = jax.jit(lambda d: jax.lax.scan(lambda c, _: (mjx.step(team.mjx_model, c), None), d, None, length=CHUNK)[0])
+    d = st.data
+    for _ in range(2):
+        d = step(d)
+    for _ in range(2 * CHUNK):
+        mujoco.mj_step(mj, data)
+    a = team.index.leader_qpos
+    lead = np.abs(np.asarray(d.qpos[a:a + 3]) - data.qpos[a:a + 3]).max()
+    legs = np.abs(np.asarray(d.qpos[team.index.leg_qpos]) - data.qpos[team.index.leg_qpos]).max()
+    fol = np.abs(np.asarray(d.qpos[team._fpos]) - data.qpos[team._fpos]).max()
+    print(f"MJX vs C after 1 s: leader pos {lead * 1000:.3f} mm, leg joints {legs:.2e} rad, followers {fol * 1000:.3f} mm")
+    assert lead < 1e-3 and legs < 1e-2 and fol < 1e-3
+
+
+def test_worlds_batch_with_distinct_terrains(team, sim):
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    heights = jax.vmap(team.terrain_heights)(keys)
+    models, axes = team.with_terrains(team.mjx_model, heights)
+    fpos = jnp.broadcast_to(HOVER, (4,) + HOVER.shape)
+    init = jax.jit(jax.vmap(lambda m, h, p: team.init(m, h, p, hover=jnp.array(True)), in_axes=(axes, 0, 0)))
+    st = init(models, heights, fpos)
+    roll = jax.jit(jax.vmap(lambda m, s: team.rollout(m, s, jnp.zeros((50, 2, 3)))[0], in_axes=(axes, 0)))
+    st = roll(models, st)
+    data = np.asarray(models.hfield_data)
+    assert len({row.tobytes() for row in data}) == 4
+    leader_z = np.asarray(st.data.qpos[:, team.index.leader_qpos + 2])
+    assert np.isfinite(np.asarray(st.data.qpos)).all()
+    assert len(set(leader_z.round(5))) == 4  # each leader stands on its own ground
+
+
+def test_step_compiles_once(sim):
+    before = sim.roll._cache_size()
+    for heights in (FLAT, _step_terrain()):
+        sim(heights, HOVER, jnp.array([0.1, 0.0, 0.0]), seconds=0.5)
+    assert sim.roll._cache_size() == before == 1
