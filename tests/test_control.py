@@ -1,11 +1,6 @@
 """Tests of the JAX Crazyflie PID cascade against hand-computed firmware arithmetic."""
 import functools
 import math
-import pathlib
-
-try:
-    import morpholander_jax  # noqa: F401  (installed with `pip install -e .`)
-except ImportError:  # not installed: import from the repo root
 
 import jax
 import jax.numpy as jnp
