@@ -31,6 +31,8 @@ def test_override_errors_name_the_key(item, message):
 def test_validate_names_nested_key():
     with pytest.raises(ConfigError, match=r"^levelling\.sample_period"):
         validate(override(SystemConfig(), ["levelling.sample_period=0.0511"]))
+    with pytest.raises(ConfigError, match=r"^physics_hz: .*att_hz"):
+        validate(override(SystemConfig(), ["physics_hz=600"]))
     with pytest.raises(ConfigError, match=r"^n_followers"):
         validate(override(SystemConfig(), ["n_followers=0"]))
 

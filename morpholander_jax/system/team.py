@@ -22,7 +22,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from morpholander_jax.config import require
+from morpholander_jax.config import ConfigError, require
 from morpholander_jax.control import CascadeConfig, CascadeState, cascade_step, hover_pwm, init_state, vz_integ_for_pwm
 from morpholander_jax.leader.kinematics import LegGeometry
 from morpholander_jax.leader.levelling import (LevellingConfig, LevellingState, init_levelling, leg_targets,
@@ -48,7 +48,14 @@ class SystemConfig:
         require(self.physics_hz > 0, "physics_hz", f"must be > 0, got {self.physics_hz}")
         require(self.solver_iterations >= 1, "solver_iterations", "must be >= 1")
         require(self.ls_iterations >= 1, "ls_iterations", "must be >= 1")
-        self.levelling.sample_ticks(self.physics_hz)
+        try:
+            self.levelling.sample_ticks(self.physics_hz)
+        except ConfigError as exc:
+            raise ConfigError(f"levelling.{exc}") from None
+        try:  # the cascade runs at the physics rate; its loop rates must divide it
+            dataclasses.replace(self.cascade, physics_hz=self.physics_hz)
+        except ValueError as exc:
+            raise ConfigError(f"physics_hz: {exc}") from None
 
 
 @struct.dataclass
