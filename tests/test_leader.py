@@ -93,3 +93,14 @@ def test_leg_targets_match_mujoco_fk(geom):
         radial = np.linalg.norm(foot[:, :2], axis=1) - np.linalg.norm(shoulder[:, :2], axis=1)
         np.testing.assert_allclose(radial, CFG.foot_offset, atol=1e-3)
         np.testing.assert_allclose(foot[:, 2] - shoulder[:, 2], -CFG.stance_depth + x / 100 * CFG.max_lift, atol=1e-3)
+
+
+def test_still_gate_skips_decisions_while_moving():
+    cfg = LevellingConfig(start_time=0.0, still_speed=0.02)
+    step = jax.jit(lambda st, ld, v: levelling_step(cfg, HZ, st, ld, v))
+    state = init_levelling(cfg)
+    state = step(state, jnp.full(4, 10.0), 0.5)  # tick 0 samples, but the leader is moving
+    assert float(state.x[0]) == 0.0
+    literal = LevellingConfig(start_time=0.0, still_speed=0.0)  # <= 0: the paper's rule as is
+    state = levelling_step(literal, HZ, init_levelling(literal), jnp.full(4, 10.0), 0.5)
+    assert float(state.x[0]) == 10.0

@@ -94,7 +94,7 @@ def test_leader_stands_on_flat_ground(sim):
 
 
 def _levelling_run(sim):
-    _, rec = sim(_step_terrain(), HOVER, jnp.zeros(3), seconds=6.0)
+    _, rec = sim(_step_terrain(), HOVER, jnp.zeros(3), seconds=8.0)
     return np.degrees(rec["tilt"]), rec["x"]
 
 
@@ -103,22 +103,18 @@ def step_run(sim):
     return _levelling_run(sim)
 
 
-def test_levelling_responds_to_a_step(step_run):
-    """Algorithm 1 first raises the legs standing on the step (legs 0 and 3), and only them."""
+def test_levelling_on_a_step(step_run):
+    """5 cm step under the front side (legs 0, 3): levelled below 2 deg, front legs raised most."""
     tilt, x = step_run
-    assert tilt[400] > 5.0  # the 5 cm step really tilts the leader before levelling starts
-    first = np.nonzero(np.any(x > 0, axis=1))[0][0]
-    assert first >= 500  # nothing before start_time = 1 s
-    assert x[first, 0] > 0 or x[first, 3] > 0
-    assert x[first, 1] == 0 and x[first, 2] == 0
-
-
-@pytest.mark.xfail(strict=True, reason="known gap: in MJX the literal Algorithm 1 over-raises and does not settle "
-                   "on the 5 cm step (it does in C MuJoCo); see docs/simulation.md")
-def test_levelling_on_a_step_gets_below_2_deg(step_run):
-    tilt, x = step_run
-    print(f"5 cm step: tilt {tilt[400]:.2f} deg before levelling, {tilt[-1]:.2f} deg at 6 s, x = {x[-1]}")
-    assert tilt[-250:].max() < 2.0
+    t = np.arange(tilt.shape[0]) / 500.0
+    above = np.nonzero(tilt > 2.0)[0]
+    levelled_at = t[above[-1] + 1] if len(above) < len(t) else np.inf
+    print(f"5 cm step: tilt {tilt[400]:.2f} deg before levelling, {tilt[-1]:.2f} deg at 8 s, "
+          f"below 2 deg from t = {levelled_at:.2f} s (decisions from 1.0 s); x = {x[-1]}")
+    assert tilt[400] > 5.0  # the step really tilts the leader before levelling starts
+    assert not np.any(x[:500] > 0)  # nothing before start_time = 1 s
+    assert tilt[-500:].max() < 2.0
+    assert min(x[-1, 0], x[-1, 3]) > max(x[-1, 1], x[-1, 2])
 
 
 def test_mjx_matches_c_mujoco(team):

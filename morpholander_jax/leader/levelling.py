@@ -24,6 +24,11 @@ from morpholander_jax.leader.kinematics import LegGeometry, leg_ik
 class LevellingConfig:
     enabled: bool = True
     start_time: float = 1.0  # s after reset: let the touchdown transient settle first
+    # Decide only while the leader is still: every base and leg velocity below this (m/s, rad/s).
+    # An addition to the paper's rule (its 0.15 s mean is meant to filter motion, but in MJX the
+    # load transients after a 1 cm raise still land other legs in the raise band). <= 0: off,
+    # the literal Algorithm 1.
+    still_speed: float = 0.02
     sample_period: float = 0.05  # s (paper: load read every 0.05 s)
     window: float = 0.15  # s (paper: averaged over the last 0.15 s)
     raise_band: tuple[float, float] = (5.0, 15.0)  # % of stall torque
@@ -86,11 +91,14 @@ def update_setpoint(cfg: LevellingConfig, x: jax.Array, load: jax.Array) -> jax.
     return jnp.where(down, jnp.maximum(x - cfg.lower_step, 0.0), x)
 
 
-def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState, load: jax.Array) -> LevellingState:
+def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState, load: jax.Array,
+                   speed=0.0) -> LevellingState:
     """Advance one physics tick; on sampling ticks record `load` [4] and apply Algorithm 1.
 
-    Decisions start `start_time` after reset; loads are recorded from the first tick.
+    Decisions start `start_time` after reset and, when `still_speed` > 0, are skipped while
+    `speed` (the largest base or leg velocity) exceeds it; loads are recorded from the first tick.
     """
+    still = (cfg.still_speed <= 0) | (speed < cfg.still_speed)
     sample_ticks = cfg.sample_ticks(physics_hz)
     active = state.tick >= round(cfg.start_time * physics_hz)
     sample = (state.tick % sample_ticks) == 0
@@ -99,7 +107,7 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     # Average only the samples taken so far, so the first decisions see real loads, not zeros.
     mask = jnp.arange(samples.shape[1]) >= samples.shape[1] - filled
     mean = jnp.sum(jnp.where(mask, samples, 0.0), axis=1) / filled
-    x = jnp.where(sample & active & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
+    x = jnp.where(sample & active & still & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
     return LevellingState(x=x, samples=samples, tick=state.tick + 1)
 
 

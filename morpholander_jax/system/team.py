@@ -207,7 +207,9 @@ class Team:
         step_one = lambda st, sp, v, q, g: cascade_step(cfg.cascade, st, sp, 0.0, v, q, g)  # noqa: E731
         cascade, _, thrust = jax.vmap(step_one)(state.cascade, vel_sp, s.vel, s.quat, s.gyro)
         load = shoulder_load(data.actuator_force[ix.leg_act[:, 0]], self.stall_torque)
-        level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load)
+        a = ix.leader_qvel
+        speed = jnp.maximum(jnp.max(jnp.abs(data.qvel[a:a + 6])), jnp.max(jnp.abs(data.qvel[ix.leg_qvel])))
+        level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load, speed)
         ctrl = data.ctrl.at[ix.follower_act].set(thrust)
         ctrl = ctrl.at[ix.leg_act].set(leg_targets(cfg.levelling, self.legs, level.x))
         data = mjx.step(model, data.replace(ctrl=ctrl))
