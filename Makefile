@@ -7,8 +7,12 @@ GPU ?= 0
 EXTRA := $(if $(filter 1,$(GPU)),test$(comma)cuda,test)
 comma := ,
 WORLDS ?= 1,16,64,256
+RUN ?= runs/default
+# CONFIG empty: experiments/gpu.py on a GPU, experiments/cpu.py otherwise.
+CONFIG ?=
+SET ?=
 
-.PHONY: install test test-all bench demo train clean
+.PHONY: install test test-all bench demo train resume clean
 
 install: $(STAMP)
 
@@ -30,8 +34,11 @@ bench: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m morpholander_jax demo --out runs/demo
 
-# Issue B replaces this with PPO training; until then it runs the scripted scene demo.
-train: demo
+train: $(STAMP)
+	$(PY) -m morpholander_jax train $(if $(CONFIG),--config $(CONFIG)) --out $(RUN) $(foreach s,$(SET),--set $(s))
+
+resume: $(STAMP)
+	$(PY) -m morpholander_jax train --resume $(RUN)
 
 clean:
 	rm -rf $(VENV) .jax_cache runs

@@ -12,15 +12,22 @@
     dynprm = time constant 0.03 s, drone-models cf2x_L250 thrust_tau); force along the rotor axis and
     yaw torque = 0.00735 N m per N of thrust (drone-models cf2x_L250 thrust2torque). ctrlrange caps
     one rotor at 0.16 N, above the 0.148 N that PWM 65535 gives through control/motors.py.
-    Collision: one box (MJX has box-box and box-hfield pairs, but no ellipsoid-box or -hfield).
-    contype 2 / conaffinity 1: touches the terrain (contype 1) and the leader's pads and base
-    (conaffinity 2), never another follower or the leader's feet.
+    Collision: four spheres (r 6 mm) under the motor mounts, where the real drone stands; their
+    bottoms are 12 mm below the centre, as the hull's. Box collisions cost far more in MJX: on 2 CPU
+    cores, 64 worlds, a box hull gives 1.5e3 team steps/s and these spheres 3.5e3. The hull box is
+    visual only (group 3) and names the drone's half height.
+    contype 2 / conaffinity 1: the feet touch the terrain (contype 1) and the leader's pads and
+    base (conaffinity 2), never another follower or the leader's feet.
   -->
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast"/>
   <default>
     <default class="cf_visual">
       <geom contype="0" conaffinity="0" group="1" mass="0" rgba="0.15 0.15 0.15 1"/>
+    </default>
+    <default class="cf_foot">
+      <geom type="sphere" size="0.006" contype="2" conaffinity="1" mass="0" friction="1.0 0.005 0.0001"
+            rgba="0.2 0.4 0.9 0.4" group="3"/>
     </default>
     <default class="cf_rotor">
       <general dyntype="filter" dynprm="0.03" gainprm="1" ctrlrange="0 0.16"/>
@@ -30,8 +37,12 @@
     <body name="crazyflie" pos="0 0 0.012">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="0.027" diaginertia="2.3951e-5 2.3951e-5 3.2347e-5"/>
-      <geom name="hull" type="box" size="0.04 0.04 0.012" contype="2" conaffinity="1" mass="0"
-            friction="1.0 0.005 0.0001" rgba="0.2 0.4 0.9 0.4" group="3"/>
+      <geom name="hull" type="box" size="0.04 0.04 0.012" contype="0" conaffinity="0" mass="0"
+            rgba="0.2 0.4 0.9 0.4" group="3"/>
+      <geom name="foot1" class="cf_foot" pos="0.0325 -0.0325 -0.006"/>
+      <geom name="foot2" class="cf_foot" pos="-0.0325 -0.0325 -0.006"/>
+      <geom name="foot3" class="cf_foot" pos="-0.0325 0.0325 -0.006"/>
+      <geom name="foot4" class="cf_foot" pos="0.0325 0.0325 -0.006"/>
       <geom class="cf_visual" type="box" size="0.015 0.025 0.004"/>
       <geom class="cf_visual" type="capsule" size="0.003" fromto="-0.0325 -0.0325 0 0.0325 0.0325 0"/>
       <geom class="cf_visual" type="capsule" size="0.003" fromto="-0.0325 0.0325 0 0.0325 -0.0325 0"/>

@@ -18,10 +18,10 @@ def test_masses_and_contacts():
     ix = scene.SceneIndex.from_model(model)
     np.testing.assert_allclose(model.body_subtreemass[ix.leader_body], 3.0, rtol=1e-6)
     np.testing.assert_allclose(model.body_mass[ix.follower_body], 0.027)
-    # Only feet, follower hulls, pads, base and terrain can touch anything.
+    # Only leader feet, follower feet, pads, base and terrain can touch anything.
     colliding = {model.geom(i).name for i in range(model.ngeom) if model.geom_contype[i] or model.geom_conaffinity[i]}
     expected = {"terrain", "leader/base", "leader/pad0", "leader/pad1"} | {f"leader/leg{k}_foot" for k in range(4)}
-    assert colliding == expected | {f"cf{i}/hull" for i in range(2)}
+    assert colliding == expected | {f"cf{i}/foot{k}" for i in range(2) for k in range(1, 5)}
 
 
 @pytest.mark.parametrize("n", [1, 2, 4])

@@ -64,7 +64,8 @@ class SceneIndex:
     follower_qpos: np.ndarray  # [F] first qpos address of each free joint (pos 3, quat 4)
     follower_qvel: np.ndarray  # [F] first dof address (lin vel 3 world, ang vel 3 body)
     follower_act: np.ndarray  # [F, 4] rotor actuators m1..m4
-    follower_geom: np.ndarray  # [F] collision hull
+    follower_geom: np.ndarray  # [F] hull box (visual; its half height is the resting height)
+    follower_feet: np.ndarray  # [F, 4] collision spheres under the motors
     leader_body: int
     leader_qpos: int
     leader_qvel: int
@@ -99,6 +100,8 @@ class SceneIndex:
                 [[_id(model, obj.mjOBJ_ACTUATOR, follower_prefix(i) + r) for r in ROTORS] for i in range(n)]
             ).reshape(n, 4),
             follower_geom=np.array([_id(model, obj.mjOBJ_GEOM, follower_prefix(i) + "hull") for i in range(n)]),
+            follower_feet=np.array([[_id(model, obj.mjOBJ_GEOM, f"{follower_prefix(i)}foot{k}") for k in range(1, 5)]
+                                    for i in range(n)]).reshape(n, 4),
             leader_body=_id(model, obj.mjOBJ_BODY, "leader/base"),
             leader_qpos=int(model.jnt_qposadr[leader_root]),
             leader_qvel=int(model.jnt_dofadr[leader_root]),

@@ -155,6 +155,20 @@ class Team:
         rot = jnp.array([[c, -s], [s, c]])
         return leader_xy + reach @ rot.T
 
+    def standing_height(self, heights: jax.Array, leader_xy: jax.Array, leader_yaw: jax.Array,
+                        drop: float = 0.005) -> jax.Array:
+        """Base height [] of a level leader at x = 0 whose highest foot is `drop` above the ground."""
+        sx, sy, _, _ = self.hfield_size
+        ground = terrain.height_at(heights, self.foot_xy(leader_xy, leader_yaw), sx, sy)
+        foot_z = self._shoulder[0, 2] - self.cfg.levelling.stance_depth - self.legs.foot_radius
+        return jnp.max(ground) - foot_z + drop
+
+    def heights_of(self, model: mjx.Model) -> jax.Array:
+        """The terrain heights [nrow, ncol] (m) stored in `model`'s hfield."""
+        n = self.hfield_shape[0] * self.hfield_shape[1]
+        adr = self._hfield_adr
+        return model.hfield_data[adr:adr + n].reshape(self.hfield_shape) * self.hfield_size[2]
+
     def init(self, model: mjx.Model, heights: jax.Array, follower_pos: jax.Array,
              leader_xy: jax.Array = jnp.zeros(2), leader_yaw: jax.Array = jnp.zeros(()),
              follower_yaw: jax.Array | None = None, hover: jax.Array = jnp.zeros((), bool),
@@ -171,9 +185,7 @@ class Team:
         follower_yaw = jnp.zeros(F) if follower_yaw is None else follower_yaw
         lev = init_levelling(cfg.levelling)
         targets = leg_targets(cfg.levelling, self.legs, lev.x)  # [4, 3]
-        ground = terrain.height_at(heights, self.foot_xy(leader_xy, leader_yaw), sx, sy)
-        foot_z = self._shoulder[0, 2] - cfg.levelling.stance_depth - self.legs.foot_radius
-        base_z = jnp.max(ground) - foot_z + drop
+        base_z = self.standing_height(heights, leader_xy, leader_yaw, drop)
         qpos = jnp.asarray(self.mj_model.qpos0)
         a = ix.leader_qpos
         qpos = qpos.at[a:a + 3].set(jnp.array([leader_xy[0], leader_xy[1], base_z]))

@@ -1,0 +1,129 @@
+"""Configuration of the landing task: scenario, timing, termination, rewards, randomization.
+
+All values are plain frozen dataclasses (see morpholander_jax.config), so every field can be set
+from the command line as `env.task.start_distance=1.0` and swept by issue D.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from morpholander_jax.config import require
+from morpholander_jax.system import SystemConfig
+
+SCENARIOS = ("even", "uneven", "relocated")
+STAGES = ("hold", "land")
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Scenario geometry, policy rate and episode ends.
+
+    even: leader on flat ground; followers start on the ground `start_distance` from the leader,
+      `start_separation` apart, each assigned to the opposite pad so their paths cross.
+    uneven: the same on random terrain, the leader levelled by Algorithm 1 during the episode.
+    relocated: followers start on the pads, hover `hover_height` above them while the leader glides
+      `relocate_distance` to a new position and halts, then land.
+    Stage `hold` (curriculum stage 1): start within `hold_radius` of the hover point above the
+    assigned pad and hold it; `land` (stage 2): the scenario above, the target is the pad.
+    """
+    scenario: str = "even"
+    stage: str = "land"
+    policy_hz: int = 50
+    episode_s: float = 8.0
+    action_max: float = 1.0  # m/s per axis
+    start_distance: float = 1.5  # m, leader centre to the followers' start line (centred on the terrain)
+    start_separation: float = 0.75  # m, between followers
+    start_jitter: float = 0.1  # m, uniform radius around each nominal start
+    cross: bool = True  # follower i lands on pad (i + 1) % 2: the paths cross
+    leader_jitter: float = 0.1  # m, uniform radius of the leader's start around the origin
+    leader_yaw_range: float = math.pi / 6  # rad, uniform +-
+    hover_height: float = 0.3  # m above the landing point
+    hold_radius: float = 0.3  # m, stage-1 start radius around the hover point
+    relocate_distance: float = 0.5  # m
+    relocate_at: float = 1.5  # s after reset
+    relocate_s: float = 2.0  # s of gliding
+    relocate_lift: float = 0.05  # m, foot clearance while gliding
+    descend_after: float = 0.5  # s after the leader halts before the target drops to the pad
+    land_radius: float = 0.05  # m, horizontal distance to the pad centre that counts as on target
+    land_height: float = 0.01  # m, |dz| to the resting point that counts as down
+    land_speed: float = 0.05  # m/s, resting
+    land_hold_s: float = 0.5  # s resting on the pad that ends a follower's landing
+    crash_tilt: float = 1.2  # rad
+    crash_speed: float = 1.0  # m/s at a contact with the terrain
+    bounds_xy: float = 1.58  # m, the terrain half size is 1.6
+    bounds_z: float = 2.5  # m above the leader's start
+
+    def validate(self):
+        require(self.scenario in SCENARIOS, "scenario", f"must be one of {SCENARIOS}, got {self.scenario!r}")
+        require(self.stage in STAGES, "stage", f"must be one of {STAGES}, got {self.stage!r}")
+        require(self.policy_hz > 0, "policy_hz", f"must be > 0, got {self.policy_hz}")
+        require(self.episode_s > 0, "episode_s", f"must be > 0, got {self.episode_s}")
+        require(self.action_max > 0, "action_max", f"must be > 0, got {self.action_max}")
+        for name in ("start_distance", "start_separation", "start_jitter", "leader_jitter", "hover_height",
+                     "hold_radius", "relocate_distance", "relocate_at", "relocate_s", "relocate_lift",
+                     "descend_after", "leader_yaw_range"):
+            require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        for name in ("land_radius", "land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
+                     "bounds_xy", "bounds_z"):
+            require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        require(0.5 * self.start_distance + self.start_jitter + 0.5 * self.start_separation < self.bounds_xy,
+                "start_distance", f"the start line must stay inside bounds_xy = {self.bounds_xy}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed.
+
+    `landed` and `crashed` are one-off terms at a follower's landing and at a crash (see
+    envs/rewards.py for the terminal values that keep an early end from paying).
+    """
+    distance: float = 1.0  # weight of e_d (the paper's 1)
+    alpha: float = 0.2  # e_v
+    beta: float = 0.01  # e_a
+    gamma: float = 0.05  # e_u
+    xi: float = 1.0  # bonus per step while e_d < xi_radius
+    xi_radius: float = 0.05  # m
+    landed: float = 10.0
+    crashed: float = 50.0
+
+    def validate(self):
+        for f in dataclasses.fields(self):
+            require(getattr(self, f.name) >= 0, f.name, f"must be >= 0, got {getattr(self, f.name)}")
+        require(self.xi_radius > 0, "xi_radius", "must be > 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomizeConfig:
+    """Per-world domain randomization (drawn once per world by brax's randomization_fn) and noise."""
+    mass: float = 0.1  # relative +- of each follower's mass
+    motor_tau: float = 0.2  # relative +- of the rotor lag time constant
+    pos_noise: float = 0.002  # m, std of the follower position estimate in the observation
+    vel_noise: float = 0.02  # m/s
+    acc_noise: float = 0.1  # m/s^2
+
+    def validate(self):
+        require(0 <= self.mass < 1, "mass", f"must be in [0, 1), got {self.mass}")
+        require(0 <= self.motor_tau < 1, "motor_tau", f"must be in [0, 1), got {self.motor_tau}")
+        for name in ("pos_noise", "vel_noise", "acc_noise"):
+            require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    system: SystemConfig = SystemConfig()
+    task: TaskConfig = TaskConfig()
+    reward: RewardConfig = RewardConfig()
+    randomize: RandomizeConfig = RandomizeConfig()
+
+    def validate(self):
+        require(self.system.physics_hz % self.task.policy_hz == 0, "task.policy_hz",
+                f"must divide system.physics_hz = {self.system.physics_hz}, got {self.task.policy_hz}")
+
+    @property
+    def substeps(self) -> int:
+        return self.system.physics_hz // self.task.policy_hz
+
+    @property
+    def episode_steps(self) -> int:
+        return max(1, round(self.task.episode_s * self.task.policy_hz))

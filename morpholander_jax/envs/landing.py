@@ -1,0 +1,217 @@
+"""The landing task as a Brax environment over the issue-A team step.
+
+One world: the leader and F followers. Each policy step (default 50 Hz) takes a velocity
+set-point per follower, runs `substeps` physics ticks of the team step (PID cascade, levelling,
+`mjx.step`) and returns, per follower, the paper's observation Delta s = s_p - s: position,
+velocity and acceleration of its landing point minus its own (9 values). The landing point is the
+assigned pad's centre lifted by the follower's half height (where its centre rests when down),
+raised by `hover_height` while the scenario asks for a hover.
+
+Shapes: obs['state'] [F * 9] (followers major), obs['privileged_state'] [F * 15 + 2],
+action [F * 3] in [-1, 1] (scaled by task.action_max), reward and done [].
+
+The model is `self.sys`; brax's domain-randomization wrapper swaps it for each world's model
+(terrain, masses, motor lag) while tracing, so reset and step read it there and nowhere else.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from morpholander_jax.config import validate
+from morpholander_jax.envs import scenarios
+from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.envs.rewards import TERMS, reward_terms
+from morpholander_jax.sim import terrain
+from morpholander_jax.system import Team
+from morpholander_jax.system.team import TeamState, quat_tilt
+
+OBS_LAYOUT = ("dx", "dy", "dz", "dvx", "dvy", "dvz", "dax", "day", "daz")
+ACTION_LAYOUT = ("vx", "vy", "vz")
+
+
+def _finite(tree) -> jax.Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
+    return jnp.all(jnp.stack(leaves))
+
+
+class LandingEnv(Env):
+    """Land every follower on its assigned pad of the leader (scenario and stage from config)."""
+
+    def __init__(self, cfg: EnvConfig = EnvConfig()):
+        validate(cfg)
+        self.cfg = cfg
+        self.team = Team(cfg.system)
+        self.sys: mjx.Model = self.team.mjx_model
+        ix = self.team.index
+        self.n_followers = F = ix.n_followers
+        pads = [(i + 1) % 2 if cfg.task.cross else i % 2 for i in range(F)]
+        self.assigned_pad = np.array(pads)  # [F] pad index of each follower
+        self.policy_dt = 1.0 / cfg.task.policy_hz
+        self._rest_z = self.team.hull_half_height
+        self._pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
+        self._hover = scenarios.hover_schedule(cfg)  # tick -> 1.0 while the target is the hover point
+        self._drive = scenarios.glide_drive(cfg, self.team)
+
+    # --- brax Env interface ----------------------------------------------------------------
+    @property
+    def observation_size(self):
+        F = self.n_followers
+        return {"state": (F * 9,), "privileged_state": (F * 15 + 2,)}
+
+    @property
+    def action_size(self) -> int:
+        return self.n_followers * 3
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    # --- observation -----------------------------------------------------------------------
+    def landing_points(self, data: mjx.Data, hover: jax.Array) -> jax.Array:
+        """[F, 3] world position each follower's centre should reach (hover: lifted)."""
+        pads = self.team.pad_pos(data)[self.assigned_pad]
+        return pads + jnp.array([0.0, 0.0, 1.0]) * (self._rest_z + hover * self.cfg.task.hover_height)
+
+    def _kinematics(self, data: mjx.Data, info: dict, hover: jax.Array):
+        """Target and own position, velocity, acceleration [F, 3] each, by finite differences at
+        the policy rate for the target and the accelerations (as an onboard estimator would)."""
+        s = self.team.sensors(data)
+        tgt = self.landing_points(data, hover)
+        dt = self.policy_dt
+        tgt_vel = (tgt - info["prev_target"]) / dt
+        tgt_acc = (tgt_vel - info["prev_target_vel"]) / dt
+        acc = (s.vel - info["prev_vel"]) / dt
+        return (tgt, tgt_vel, tgt_acc), (s.pos, s.vel, acc), s
+
+    def _observe(self, data, info, hover, key):
+        (tp, tv, ta), (p, v, a), s = self._kinematics(data, info, hover)
+        r = self.cfg.randomize
+        kp, kv, ka = jax.random.split(key, 3)
+        F = self.n_followers
+        p_hat = p + r.pos_noise * jax.random.normal(kp, (F, 3))
+        v_hat = v + r.vel_noise * jax.random.normal(kv, (F, 3))
+        a_hat = a + r.acc_noise * jax.random.normal(ka, (F, 3))
+        delta = jnp.concatenate([tp - p_hat, tv - v_hat, ta - a_hat], axis=-1)  # [F, 9]
+        true_delta = jnp.concatenate([tp - p, tv - v, ta - a], axis=-1)
+        return delta, true_delta, (tp, tv), s
+
+    def _privileged(self, true_delta, s, heights, landed, data, frac):
+        """The critic's view [F * 15 + 2]: noiseless Delta s, attitude, terrain clearance and landed
+        flag of every follower, the leader's tilt and the episode's elapsed fraction."""
+        sx, sy, _, _ = self.team.hfield_size
+        clearance = s.pos[:, 2] - terrain.height_at(heights, s.pos[:, :2], sx, sy)
+        extra = jnp.concatenate([s.quat, clearance[:, None], landed[:, None].astype(jnp.float32)], axis=-1)
+        tilt = quat_tilt(self.team.leader_quat(data))
+        return jnp.concatenate([true_delta.reshape(-1), extra.reshape(-1), jnp.stack([tilt, jnp.asarray(frac, jnp.float32)])])
+
+    # --- reset -----------------------------------------------------------------------------
+    def reset(self, rng: jax.Array) -> State:
+        model = self.sys
+        heights = self.team.heights_of(model)
+        k_start, k_obs, k_next = jax.random.split(rng, 3)
+        start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights)
+        ts = self.team.init(model, heights, start.follower_pos, start.leader_xy, start.leader_yaw,
+                            follower_yaw=start.follower_yaw, hover=start.hover)
+        F = self.n_followers
+        hover = self._hover(jnp.zeros((), jnp.int32))
+        tgt = self.landing_points(ts.data, hover)
+        vel = self.team.sensors(ts.data).vel
+        info = {
+            "rng": k_next,
+            "tick": jnp.zeros((), jnp.int32),
+            "prev_target": tgt,
+            "prev_target_vel": jnp.zeros((F, 3)),
+            "prev_vel": vel,
+            "rest_ticks": jnp.zeros((F,), jnp.int32),
+            "landed": jnp.zeros((F,), bool),
+            "glide_start": start.leader_pose,
+            "glide_goal": start.glide_goal,
+        }
+        delta, true_delta, _, s = self._observe(ts.data, info, hover, k_obs)
+        obs = {"state": delta.reshape(-1),
+               "privileged_state": self._privileged(true_delta, s, heights, info["landed"], ts.data, 0.0)}
+        metrics = {f"reward/{name}": jnp.zeros(()) for name in TERMS}
+        metrics.update({name: jnp.zeros(()) for name in self.episode_metric_names()})
+        return State(pipeline_state=ts, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics,
+                     info=info)
+
+    @staticmethod
+    def episode_metric_names() -> tuple[str, ...]:
+        """Metrics set only on an episode's last step (their episode sum is the final value)."""
+        return ("landed_fraction", "success", "crash", "blowup", "landing_error_cm", "time_to_land_s")
+
+    # --- step ------------------------------------------------------------------------------
+    def _physics(self, model, ts: TeamState, tick, vel_sp, glide_start, glide_goal):
+        """`substeps` physics ticks at fixed set-points vel_sp [F, 3]; the leader glide (relocated
+        scenario only) overrides its base pose before each tick."""
+        def body(carry, _):
+            ts, tick = carry
+            ts = self._drive(ts, tick, glide_start, glide_goal)
+            return (self.team.step(model, ts, vel_sp), tick + 1), None
+
+        (ts, tick), _ = jax.lax.scan(body, (ts, tick), None, length=self.cfg.substeps)
+        return ts, tick
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg, team = self.cfg, self.team
+        task = cfg.task
+        F = self.n_followers
+        model = self.sys
+        heights = team.heights_of(model)
+        info = dict(state.info)
+        vel_sp = jnp.clip(action.reshape(F, 3), -1.0, 1.0) * task.action_max
+
+        ts, tick = self._physics(model, state.pipeline_state, info["tick"], vel_sp, info["glide_start"],
+                                 info["glide_goal"])
+
+        # A physics blow-up ends this world's episode and keeps its last finite state.
+        ok = _finite((ts.data.qpos, ts.data.qvel, ts.data.act))
+        ts = jax.tree.map(lambda new, old: jnp.where(ok, new, old), ts, state.pipeline_state)
+
+        key, k_obs = jax.random.split(info["rng"])
+        hover = self._hover(tick)
+        delta, true_delta, (tp, tv), s = self._observe(ts.data, info, hover, k_obs)
+
+        # Landing: resting on the assigned pad (within its half width, down, slow) for land_hold_s.
+        horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
+        resting = ((horiz < self._pad_half) & (jnp.abs(s.pos[:, 2] - tp[:, 2]) < task.land_height)
+                   & (jnp.linalg.norm(s.vel, axis=-1) < task.land_speed) & (hover == 0))
+        rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
+        hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)
+        landed = info["landed"] | (rest_ticks >= hold_ticks)
+        landed_now = (landed & ~info["landed"]).astype(jnp.float32)
+
+        crash = scenarios.crashed(cfg, team, ts.data, s, heights) | ~ok
+        steps_done = tick >= cfg.episode_steps * cfg.substeps
+        done = jnp.all(landed) | crash | steps_done
+
+        finished = jnp.all(landed) & ~crash
+        remaining = jnp.maximum(cfg.episode_steps - tick // cfg.substeps, 0).astype(jnp.float32)
+        terms = reward_terms(cfg.reward, true_delta, vel_sp, landed_now, crash.astype(jnp.float32),
+                             finished.astype(jnp.float32), remaining)
+        reward = sum(terms.values())
+        reward = jnp.where(ok, reward, 0.0)
+
+        info.update(rng=key, tick=tick, prev_target=tp, prev_target_vel=tv, prev_vel=s.vel,
+                    rest_ticks=rest_ticks, landed=landed)
+        end = done.astype(jnp.float32)
+        metrics = dict(state.metrics)  # keep keys wrappers add (brax's evaluator adds "reward")
+        metrics.update({f"reward/{name}": value for name, value in terms.items()})
+        metrics.update(
+            landed_fraction=end * jnp.mean(landed),
+            success=end * jnp.all(landed),
+            crash=end * (crash & ok),
+            blowup=end * ~ok,
+            landing_error_cm=end * 100.0 * jnp.mean(horiz),
+            time_to_land_s=end * jnp.where(jnp.all(landed), tick / cfg.system.physics_hz, task.episode_s),
+        )
+        frac = tick / (cfg.episode_steps * cfg.substeps)
+        obs = {"state": jnp.where(ok, delta, 0.0).reshape(-1),
+               "privileged_state": self._privileged(true_delta, s, heights, landed, ts.data, frac)}
+        obs = jax.tree.map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), obs)
+        return state.replace(pipeline_state=ts, obs=obs, reward=reward, done=done.astype(jnp.float32),
+                             metrics=metrics, info=info)

@@ -1,0 +1,60 @@
+"""Reward terms, each a named function of the per-follower errors; the reward is their sum.
+
+Shapes: delta [F, 9] (pad state minus follower state: position, velocity, acceleration),
+action [F, 3] (velocity set-point, m/s), landed_now [F], crashed [] and finished [] (every
+follower down, the episode ends) as 0/1 floats, remaining [] policy steps left to the time limit.
+
+The per-step reward is negative far from the pads, so an episode's end must not pay by itself:
+a crash costs `crashed` plus the distance cost of the remaining steps as if the followers stayed
+where they crashed, and finishing early earns the xi bonus of the remaining steps.
+Each term returns [F] (already weighted and signed); `reward_terms` returns them by name, and the
+environment logs every one as `reward/<name>` summed over followers.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from morpholander_jax.envs.config import RewardConfig
+
+
+def _norm(x: jax.Array) -> jax.Array:
+    return jnp.linalg.norm(x, axis=-1)
+
+
+def distance(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return -cfg.distance * _norm(delta[:, 0:3])
+
+
+def velocity(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return -cfg.alpha * _norm(delta[:, 3:6])
+
+
+def acceleration(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return -cfg.beta * _norm(delta[:, 6:9])
+
+
+def effort(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return -cfg.gamma * _norm(action)
+
+
+def proximity(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    """The paper's xi: a bonus while the follower is within xi_radius of its target."""
+    return cfg.xi * (_norm(delta[:, 0:3]) < cfg.xi_radius).astype(jnp.float32)
+
+
+def landed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return cfg.landed * landed_now + finished * remaining * cfg.xi
+
+
+def crashed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    return -crashed * (cfg.crashed / delta.shape[0] + remaining * cfg.distance * _norm(delta[:, 0:3]))
+
+
+TERMS = {f.__name__: f for f in (distance, velocity, acceleration, effort, proximity, landed, crashed)}
+
+
+def reward_terms(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining) -> dict[str, jax.Array]:
+    """Every term summed over followers: name -> scalar."""
+    return {name: jnp.sum(fn(cfg, delta, action, landed_now, crashed, finished, remaining))
+            for name, fn in TERMS.items()}

@@ -1,0 +1,89 @@
+"""Per-world domain randomization and the training wrapper stack for brax.
+
+`randomization_fn(env)` gives brax's `randomization_fn(model, rng) -> (models, in_axes)`: each world
+gets its own terrain (flat for `even` and `relocated`, drawn from system.terrain for `uneven`),
+follower masses (+- randomize.mass) and rotor lags (+- randomize.motor_tau), kept for the run.
+
+`wrap_for_training` is brax's `envs.training.wrap` with one change: a finished episode restarts
+from a fresh `reset` (new start positions, leader pose, noise), where brax's AutoResetWrapper
+replays each world's first state forever.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import State, Wrapper
+from brax.envs.wrappers.training import DomainRandomizationVmapWrapper, EpisodeWrapper, VmapWrapper
+
+from morpholander_jax.envs.landing import LandingEnv
+
+
+def randomization_fn(env: LandingEnv) -> Callable:
+    team, cfg = env.team, env.cfg
+    ix = team.index
+    r = cfg.randomize
+    uneven = cfg.task.scenario == "uneven"
+    F = ix.n_followers
+
+    def randomize(model, rng: jax.Array):
+        """rng [W, 2] -> (model with a world axis on the randomized fields, vmap in_axes)."""
+        def one(key):
+            k_t, k_m, k_tau = jax.random.split(key, 3)
+            heights = team.terrain_heights(k_t) if uneven else jnp.zeros(team.hfield_shape)
+            hfield = team.with_terrain(model, heights).hfield_data
+            mass = model.body_mass.at[ix.follower_body].multiply(
+                1.0 + jax.random.uniform(k_m, (F,), minval=-r.mass, maxval=r.mass))
+            lag = 1.0 + jax.random.uniform(k_tau, (F, 1), minval=-r.motor_tau, maxval=r.motor_tau)
+            dynprm = model.actuator_dynprm.at[ix.follower_act, 0].multiply(lag)
+            return hfield, mass, dynprm
+
+        hfield, mass, dynprm = jax.vmap(one)(rng)
+        batched = model.replace(hfield_data=hfield, body_mass=mass, actuator_dynprm=dynprm)
+        axes = jax.tree.map(lambda _: None, model).replace(hfield_data=0, body_mass=0, actuator_dynprm=0)
+        return batched, axes
+
+    return randomize
+
+
+class FreshResetWrapper(Wrapper):
+    """Auto-reset finished worlds with `reset_fn(new keys)` (a fresh start), not a replay."""
+
+    def __init__(self, env, reset_fn: Callable[[jax.Array], State]):
+        super().__init__(env)
+        self._reset_fn = reset_fn
+
+    def reset(self, rng: jax.Array) -> State:
+        state = self.env.reset(rng)
+        state.info["reset_rng"] = jax.vmap(lambda k: jax.random.fold_in(k, 1))(rng)
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        if "steps" in state.info:
+            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
+            state.info.update(steps=steps)
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = self.env.step(state, action)
+        keys = jax.vmap(jax.random.split)(state.info["reset_rng"])
+        fresh = self._reset_fn(keys[:, 1])
+
+        def pick(new, old):
+            done = jnp.reshape(state.done, state.done.shape + (1,) * (old.ndim - state.done.ndim))
+            return jnp.where(done, new, old)
+
+        info = dict(state.info, reset_rng=keys[:, 0])
+        for k, v in fresh.info.items():
+            info[k] = jax.tree.map(pick, v, state.info[k])
+        return state.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+                             obs=jax.tree.map(pick, fresh.obs, state.obs), info=info)
+
+
+def wrap_for_training(env: LandingEnv, episode_length: int = 400, action_repeat: int = 1,
+                      randomization_fn: Callable | None = None) -> Wrapper:
+    """brax's training wrap (vmap or domain randomization, episode counter) with fresh resets."""
+    if randomization_fn is None:
+        batched = VmapWrapper(env)
+    else:
+        batched = DomainRandomizationVmapWrapper(env, randomization_fn)
+    return FreshResetWrapper(EpisodeWrapper(batched, episode_length, action_repeat), batched.reset)

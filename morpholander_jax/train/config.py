@@ -1,0 +1,82 @@
+"""Training configuration: the environment, brax PPO's arguments and the curriculum.
+
+Experiments (experiments/*.py) define `CONFIG = TrainConfig(...)`; the CLI applies dotted
+`--set` overrides and `validate` checks everything, brax's divisibility rules included, before
+any environment is built.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from morpholander_jax.config import require
+from morpholander_jax.envs.config import EnvConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Arguments of brax.training.agents.ppo.train (same names) and the network sizes."""
+    num_timesteps: int = 2_000_000
+    num_envs: int = 64
+    num_eval_envs: int = 16
+    num_evals: int = 8  # evaluations (and checkpoints) over the whole run, the initial one included
+    unroll_length: int = 20
+    batch_size: int = 64
+    num_minibatches: int = 4
+    num_updates_per_batch: int = 4
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-3
+    discounting: float = 0.97
+    gae_lambda: float = 0.95
+    clipping_epsilon: float = 0.2
+    reward_scaling: float = 0.1
+    max_grad_norm: float = 1.0
+    normalize_observations: bool = True
+    deterministic_eval: bool = True
+    policy_hidden: tuple[int, ...] = (64, 64)
+    value_hidden: tuple[int, ...] = (256, 256)
+    max_devices_per_host: int = 0  # 0: every local device
+
+    def validate(self):
+        for name in ("num_timesteps", "num_envs", "num_eval_envs", "unroll_length", "batch_size",
+                     "num_minibatches", "num_updates_per_batch"):
+            require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        require(self.num_evals >= 2, "num_evals", f"must be >= 2 (initial and final), got {self.num_evals}")
+        require(self.learning_rate > 0, "learning_rate", f"must be > 0, got {self.learning_rate}")
+        require(0 < self.discounting <= 1, "discounting", f"must be in (0, 1], got {self.discounting}")
+        require(0 <= self.gae_lambda <= 1, "gae_lambda", f"must be in [0, 1], got {self.gae_lambda}")
+        require(self.entropy_cost >= 0, "entropy_cost", f"must be >= 0, got {self.entropy_cost}")
+        require(self.max_devices_per_host >= 0, "max_devices_per_host", "must be >= 0")
+        require(all(h > 0 for h in self.policy_hidden + self.value_hidden), "policy_hidden",
+                "layer sizes must be > 0")
+        require(self.batch_size * self.num_minibatches % self.num_envs == 0, "batch_size",
+                f"batch_size * num_minibatches = {self.batch_size * self.num_minibatches} must be a multiple "
+                f"of num_envs = {self.num_envs} (brax)")
+
+    @property
+    def env_steps_per_training_step(self) -> int:
+        return self.batch_size * self.unroll_length * self.num_minibatches
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumConfig:
+    """The paper's two stages: `hold` (start near the hover point above the pad and hold it) for
+    `hold_fraction` of the env steps, then the scenario itself (`land`). 0 skips stage 1, 1 trains
+    stage 1 only."""
+    hold_fraction: float = 0.2
+
+    def validate(self):
+        require(0 <= self.hold_fraction <= 1, "hold_fraction", f"must be in [0, 1], got {self.hold_fraction}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    env: EnvConfig = EnvConfig()
+    ppo: PPOConfig = PPOConfig()
+    curriculum: CurriculumConfig = CurriculumConfig()
+    seed: int = 0
+    keep_checkpoints: int = 3
+
+    def validate(self):
+        require(self.keep_checkpoints >= 1, "keep_checkpoints", "must be >= 1")
+        require(self.env.task.stage == "land", "env.task.stage",
+                "is set per curriculum stage; leave it 'land' and use curriculum.hold_fraction")
