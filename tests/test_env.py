@@ -100,3 +100,30 @@ def test_blowup_ends_episode_and_stays_contained():
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(out.obs))
     good = step(st, jnp.zeros(env.action_size))
     assert float(good.done) == 0.0 and float(good.metrics["blowup"]) == 0.0
+
+
+@pytest.mark.timeout(900)
+def test_scripted_guidance_lands_and_is_counted():
+    """A hand-written guidance law on the noisy Delta s (climb when far, then P-control onto the
+    pad) lands both followers in `even`: landing detection, success and error metrics work."""
+    env, wenv = _wrapped("even", episode_s=8.0)
+    F = env.n_followers
+
+    def guide(obs):
+        d = obs.reshape(W, F, 9)[..., :3]
+        far = jnp.linalg.norm(d[..., :2], axis=-1, keepdims=True) > 0.15
+        cmd = jnp.concatenate([1.5 * d[..., :2], 1.5 * (d[..., 2:] + jnp.where(far, 0.25, 0.0))], axis=-1)
+        return jnp.clip(cmd, -1.0, 1.0).reshape(W, F * 3)
+
+    def run(key):
+        def body(s, _):
+            s = wenv.step(s, guide(s.obs["state"]))
+            return s, (s.done, s.metrics["success"], s.metrics["landing_error_cm"], s.metrics["crash"])
+        return jax.lax.scan(body, wenv.reset(jax.random.split(key, W)), None, length=env.cfg.episode_steps)[1]
+
+    done, success, err, crash = (np.asarray(x) for x in jax.jit(run)(jax.random.PRNGKey(0)))
+    first = done.argmax(axis=0)
+    w = np.arange(W)
+    assert np.all(done.any(axis=0)) and np.all(first < env.cfg.episode_steps - 1)  # ended by landing
+    assert np.all(success[first, w] == 1) and np.all(crash[first, w] == 0)
+    assert np.all(err[first, w] < 5.0)

@@ -3,8 +3,11 @@
 The run is planned in epochs (brax: one epoch = the training steps between two evaluations).
 Each curriculum stage is one `ppo.train` call; `StateHook` hands the full TrainingState from
 one stage to the next and from a checkpoint into a resumed run, so policy, value, normaliser,
-optimizer state and step count all continue. A resumed stage keeps its epoch size; its random
-stream is seeded by (seed, stage, epochs done), so resuming is itself deterministic.
+optimizer state and step count all continue. Every call uses the run's seed, so each world keeps
+its randomized terrain, masses and lags for the whole run, stages and resumes included (brax
+draws them from the seed), and a resumed stage keeps its epoch size. brax keeps its epoch keys
+local, so a resumed or later stage restarts that key sequence: resuming is deterministic but
+does not replay the uninterrupted run's random numbers.
 
 Run folder: config.json (resolved), metrics.jsonl, tensorboard/, checkpoints/<env steps>/,
 learning_curve.png, and final.json once finished.
@@ -139,7 +142,7 @@ def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progre
 
             with hook.installed():
                 ppo.train(env, num_timesteps=remaining * stage.steps_per_epoch * cfg.ppo.env_steps_per_training_step,
-                          num_evals=remaining + 1, seed=cfg.seed + 1009 * si + done, progress_fn=progress,
+                          num_evals=remaining + 1, seed=cfg.seed, progress_fn=progress,
                           policy_params_fn=save_checkpoint, **_ppo_kwargs(cfg, env))
             if hook.calls == 0:
                 raise RuntimeError("brax did not pass its TrainingState through the hook; see train/state_hook.py")
