@@ -126,18 +126,18 @@ def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progre
 
             def save_checkpoint(step, make_policy, params, _si=si, _counter=counter):
                 state = hook.latest_host()
-                if state is None or hook.calls == 0:
-                    return  # the initial call of a stage: nothing trained yet in this call
+                if state is None:
+                    return  # the run's first call: nothing trained yet
                 steps = env_steps(state)
                 if ckpts.latest_step() == steps:
-                    return
+                    return  # a stage's or a resume's first call: that state is saved already
                 _counter["epoch"] += 1
                 ckpts.save(steps, state, {"stage": _si, "stage_epoch": _counter["epoch"], "stage_name": stages[_si].name})
 
             def progress(step, metrics, _name=stage.name):
                 nonlocal last
-                state = hook.latest
-                step = env_steps(jax.tree.map(lambda x: x.addressable_shards[0].data[0], state)) if state else step
+                if hook.latest is not None:  # brax reports 0 at a stage's start; the state knows the run's step
+                    step = env_steps(hook.latest_host())
                 last = logger.log(step, metrics, stage=_name)
 
             with hook.installed():
