@@ -12,7 +12,11 @@ RUN ?= runs/default
 CONFIG ?=
 SET ?=
 
-.PHONY: install test test-all bench demo train resume clean
+TRIALS ?= 16
+EXPERIMENT ?= all
+EVAL_SET ?=
+
+.PHONY: install test test-all bench demo train resume export eval clean
 
 install: $(STAMP)
 
@@ -39,6 +43,12 @@ train: $(STAMP)
 
 resume: $(STAMP)
 	$(PY) -m morpholander_jax train --resume $(RUN)
+
+export: $(STAMP)
+	$(PY) -m morpholander_jax export --run $(RUN)
+
+eval: $(STAMP)
+	$(PY) -m morpholander_jax eval --policy $(RUN) --experiment $(EXPERIMENT) --trials $(TRIALS) --out $(RUN)/eval $(foreach s,$(EVAL_SET),--set $(s))
 
 clean:
 	rm -rf $(VENV) .jax_cache runs

@@ -1,4 +1,4 @@
-X
+"""GPU size: the full landing task on `even` with the paper's two-stage
 curriculum (position hold, then position set and land), thousands of worlds."""
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig

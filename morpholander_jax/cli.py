@@ -1,4 +1,4 @@
-"""Command line: `python -m morpholander_jax {train,bench,demo} ...`.
+"""Command line: `python -m morpholander_jax {train,eval,export,bench,demo} ...`.
 
 Bad input gets a one-line error naming what is wrong and exit status 2, before any work.
 """
@@ -63,6 +63,23 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", type=pathlib.Path, default=None, metavar="RUN",
                    help="continue the run in RUN from its latest checkpoint, with its saved config")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e = sub.add_parser("eval", help="the paper's landing experiments for a policy, with results, plots and video")
+    e.add_argument("--policy", type=pathlib.Path, required=True, help="policy .npz, or a run folder (latest checkpoint)")
+    e.add_argument("--experiment", choices=("even", "uneven", "relocated", "all"), default="all")
+    e.add_argument("--trials", type=_positive(int), default=16, help="trials per experiment")
+    e.add_argument("--seed", type=int, default=1, help="evaluation seed: held-out terrain ids and start states")
+    e.add_argument("--rest-s", type=_positive(float), default=1.0, help="seconds resting on the pad for a touchdown")
+    e.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default <run>/eval or runs/eval)")
+    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an EnvConfig field, dotted (e.g. task.start_distance=2.0, randomize.mass=0.2, "
+                        "system.n_followers=3)")
+    e.add_argument("--no-video", action="store_true", help="skip the GIFs")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX)")
+    x.add_argument("--run", type=pathlib.Path, required=True, help="run folder")
+    x.add_argument("--out", type=pathlib.Path, default=None, help="policy .npz (default <run>/policy.npz)")
+    x.add_argument("--step", type=int, default=None, help="checkpoint env step (default the latest)")
+    x.add_argument("--no-onnx", action="store_true", help="skip the .onnx written next to the .npz")
     return p
 
 
@@ -106,10 +123,59 @@ def _train(args) -> int:
     return 0
 
 
+def _load_policy(path: pathlib.Path):
+    from morpholander_jax.policy_numpy import NumpyPolicy
+    if path.is_dir():
+        from morpholander_jax.export import run_policy
+        return run_policy(path)
+    return NumpyPolicy.load(path)
+
+
+def _eval(args) -> int:
+    from morpholander_jax.evaluate.protocol import EXPERIMENTS, Protocol, check
+    from morpholander_jax.policy_numpy import PolicyFileError
+
+    experiments = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    protocol = Protocol(experiments=experiments, trials=args.trials, seed=args.seed, rest_s=args.rest_s,
+                        video=not args.no_video, overrides=tuple(args.set))
+    try:
+        policy = _load_policy(args.policy)
+        check(policy, protocol)
+    except (ConfigError, ValueError, PolicyFileError, FileNotFoundError) as exc:
+        return _fail("eval", exc)
+    out = args.out or (args.policy / "eval" if args.policy.is_dir() else pathlib.Path("runs/eval"))
+    from morpholander_jax.evaluate.protocol import evaluate
+    from morpholander_jax.evaluate.report import results_table
+    results = evaluate(policy, str(args.policy), protocol, out, show_progress=not args.no_progress)
+    print(results_table(results))
+    print(f"wrote {out}")
+    return 0
+
+
+def _export(args) -> int:
+    from morpholander_jax.export import export_run
+    from morpholander_jax.policy_numpy import PolicyFileError
+
+    out = args.out or args.run / "policy.npz"
+    if out.suffix != ".npz":
+        return _fail("export", f"--out {out}: must end in .npz")
+    onnx_out = None if args.no_onnx else out.with_suffix(".onnx")
+    try:
+        header = export_run(args.run, out, args.step, onnx_out)
+    except (ValueError, PolicyFileError, FileNotFoundError) as exc:
+        return _fail("export", exc)
+    print(f"wrote {out}" + (f" and {onnx_out}" if onnx_out else "") + f" (checkpoint {header['source']['checkpoint']})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "train":
         return _train(args)
+    if args.command == "eval":
+        return _eval(args)
+    if args.command == "export":
+        return _export(args)
     from morpholander_jax.system import SystemConfig  # heavy imports after argument checks
 
     try:

@@ -1,8 +1,12 @@
 """Test set-up: persistent XLA compilation cache (compiles dominate CPU test time)."""
+import ctypes.util
 import os
 import pathlib
 
-import jax
+if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
+    os.environ["MUJOCO_GL"] = "egl"  # as the CLI does: offscreen rendering without a display
+
+import jax  # noqa: E402
 
 _CACHE = pathlib.Path(os.environ.get("MORPHOLANDER_JAX_CACHE", pathlib.Path(__file__).parent.parent / ".jax_cache"))
 _CACHE.mkdir(parents=True, exist_ok=True)

@@ -51,9 +51,9 @@ class LandingEnv(Env):
         pads = [(i + 1) % 2 if cfg.task.cross else i % 2 for i in range(F)]
         self.assigned_pad = np.array(pads)  # [F] pad index of each follower
         self.policy_dt = 1.0 / cfg.task.policy_hz
-        self._rest_z = self.team.hull_half_height
-        self._pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
-        self._hover = scenarios.hover_schedule(cfg)  # tick -> 1.0 while the target is the hover point
+        self.rest_z = self.team.hull_half_height
+        self.pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
+        self.hover_at = scenarios.hover_schedule(cfg)  # tick -> 1.0 while the target is the hover point
         self._drive = scenarios.glide_drive(cfg, self.team)
 
     # --- brax Env interface ----------------------------------------------------------------
@@ -74,7 +74,7 @@ class LandingEnv(Env):
     def landing_points(self, data: mjx.Data, hover: jax.Array) -> jax.Array:
         """[F, 3] world position each follower's centre should reach (hover: lifted)."""
         pads = self.team.pad_pos(data)[self.assigned_pad]
-        return pads + jnp.array([0.0, 0.0, 1.0]) * (self._rest_z + hover * self.cfg.task.hover_height)
+        return pads + jnp.array([0.0, 0.0, 1.0]) * (self.rest_z + hover * self.cfg.task.hover_height)
 
     def _kinematics(self, data: mjx.Data, info: dict, hover: jax.Array):
         """Target and own position, velocity, acceleration [F, 3] each, by finite differences at
@@ -115,9 +115,10 @@ class LandingEnv(Env):
         k_start, k_obs, k_next = jax.random.split(rng, 3)
         start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights)
         ts = self.team.init(model, heights, start.follower_pos, start.leader_xy, start.leader_yaw,
-                            follower_yaw=start.follower_yaw, hover=start.hover)
+                            follower_yaw=start.follower_yaw, hover=start.hover,
+                            key=jax.random.fold_in(rng, 7))  # the episode's wind (system.aero)
         F = self.n_followers
-        hover = self._hover(jnp.zeros((), jnp.int32))
+        hover = self.hover_at(jnp.zeros((), jnp.int32))
         tgt = self.landing_points(ts.data, hover)
         vel = self.team.sensors(ts.data).vel
         info = {
@@ -173,12 +174,12 @@ class LandingEnv(Env):
         ts = jax.tree.map(lambda new, old: jnp.where(ok, new, old), ts, state.pipeline_state)
 
         key, k_obs = jax.random.split(info["rng"])
-        hover = self._hover(tick)
+        hover = self.hover_at(tick)
         delta, true_delta, (tp, tv), s = self._observe(ts.data, info, hover, k_obs)
 
         # Landing: resting on the assigned pad (within its half width, down, slow) for land_hold_s.
         horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
-        resting = ((horiz < self._pad_half) & (jnp.abs(s.pos[:, 2] - tp[:, 2]) < task.land_height)
+        resting = ((horiz < self.pad_half) & (jnp.abs(s.pos[:, 2] - tp[:, 2]) < task.land_height)
                    & (jnp.linalg.norm(s.vel, axis=-1) < task.land_speed) & (hover == 0))
         rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
         hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)

@@ -66,6 +66,7 @@ class SceneIndex:
     follower_act: np.ndarray  # [F, 4] rotor actuators m1..m4
     follower_geom: np.ndarray  # [F] hull box (visual; its half height is the resting height)
     follower_feet: np.ndarray  # [F, 4] collision spheres under the motors
+    follower_rotor_site: np.ndarray  # [F, 4] rotor sites m1..m4 (thrust acts there, along the body z)
     leader_body: int
     leader_qpos: int
     leader_qvel: int
@@ -102,6 +103,8 @@ class SceneIndex:
             follower_geom=np.array([_id(model, obj.mjOBJ_GEOM, follower_prefix(i) + "hull") for i in range(n)]),
             follower_feet=np.array([[_id(model, obj.mjOBJ_GEOM, f"{follower_prefix(i)}foot{k}") for k in range(1, 5)]
                                     for i in range(n)]).reshape(n, 4),
+            follower_rotor_site=np.array([[_id(model, obj.mjOBJ_SITE, follower_prefix(i) + r) for r in ROTORS]
+                                          for i in range(n)]).reshape(n, 4),
             leader_body=_id(model, obj.mjOBJ_BODY, "leader/base"),
             leader_qpos=int(model.jnt_qposadr[leader_root]),
             leader_qvel=int(model.jnt_dofadr[leader_root]),

@@ -27,7 +27,8 @@ from morpholander_jax.control import CascadeConfig, CascadeState, cascade_step, 
 from morpholander_jax.leader.kinematics import LegGeometry
 from morpholander_jax.leader.levelling import (LevellingConfig, LevellingState, init_levelling, leg_targets,
                                                levelling_step, shoulder_load)
-from morpholander_jax.sim import scene, terrain
+from morpholander_jax.sim import aero, scene, terrain
+from morpholander_jax.sim.aero import AeroConfig, AeroState
 from morpholander_jax.sim.terrain import TerrainConfig
 
 GRAVITY = 9.81
@@ -42,6 +43,7 @@ class SystemConfig:
     cascade: CascadeConfig = CascadeConfig()
     levelling: LevellingConfig = LevellingConfig()
     terrain: TerrainConfig = TerrainConfig()
+    aero: AeroConfig = AeroConfig()
 
     def validate(self):
         require(self.n_followers >= 1, "n_followers", f"must be >= 1, got {self.n_followers}")
@@ -63,6 +65,7 @@ class TeamState:
     data: mjx.Data
     cascade: CascadeState  # leaves [F, ...]
     level: LevellingState
+    aero: AeroState  # wind and gust of this world (unused while system.aero is off)
 
 
 @struct.dataclass
@@ -109,6 +112,8 @@ class Team:
         self._fquat = ix.follower_qpos[:, None] + 3 + np.arange(4)
         self._fvel = ix.follower_qvel[:, None] + f
         self._fgyro = ix.follower_qvel[:, None] + 3 + f
+        self.pad_half_size = np.array(mj.geom_size[ix.pad_geom, :2])  # [2, 2] x, y half widths
+        self._external = self._aero_step() if cfg.aero.enabled else None
 
     # --- terrain ---------------------------------------------------------------------------
     def terrain_heights(self, key: jax.Array, cfg: TerrainConfig | None = None) -> jax.Array:
@@ -172,12 +177,13 @@ class Team:
     def init(self, model: mjx.Model, heights: jax.Array, follower_pos: jax.Array,
              leader_xy: jax.Array = jnp.zeros(2), leader_yaw: jax.Array = jnp.zeros(()),
              follower_yaw: jax.Array | None = None, hover: jax.Array = jnp.zeros((), bool),
-             drop: float = 0.005) -> TeamState:
+             drop: float = 0.005, key: jax.Array | None = None) -> TeamState:
         """A state at rest: leader level with its highest foot `drop` above the ground, legs at x = 0.
 
         follower_pos [F, 3]: world positions; a z below the hull's resting height is lifted to rest
         on the terrain. `hover` (bool, may be traced) starts the followers hovering: rotor thrust at
         weight/4 and the vz integrator warm-started at hover PWM, as after a settled take-off.
+        `key` draws the world's wind and gust (system.aero); None uses PRNGKey(0).
         """
         ix, cfg = self.index, self.cfg
         F = ix.n_followers
@@ -208,7 +214,8 @@ class Team:
         ctrl = data.ctrl.at[ix.leg_act].set(targets)
         data = data.replace(qpos=qpos, act=act, ctrl=ctrl)
         data = mjx.forward(model, data)
-        return TeamState(data=data, cascade=cascade, level=lev)
+        wind = aero.init_state(cfg.aero, jax.random.PRNGKey(0) if key is None else key)
+        return TeamState(data=data, cascade=cascade, level=lev, aero=wind)
 
     # --- step --------------------------------------------------------------------------------
     def step(self, model: mjx.Model, state: TeamState, vel_sp: jax.Array) -> TeamState:
@@ -224,8 +231,54 @@ class Team:
         level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load, speed)
         ctrl = data.ctrl.at[ix.follower_act].set(thrust)
         ctrl = ctrl.at[ix.leg_act].set(leg_targets(cfg.levelling, self.legs, level.x))
-        data = mjx.step(model, data.replace(ctrl=ctrl))
-        return TeamState(data=data, cascade=cascade, level=level)
+        data = data.replace(ctrl=ctrl)
+        wind = state.aero
+        if self._external is not None:  # fixed at construction: system.aero on
+            data, wind = self._external(model, data, wind)
+        data = mjx.step(model, data)
+        return TeamState(data=data, cascade=cascade, level=level, aero=wind)
+
+    # --- aerodynamics (system.aero) ------------------------------------------------------------
+    def rotor_heights(self, model: mjx.Model, data: mjx.Data) -> jax.Array:
+        """[F, 4] height (m) of each rotor above the surface right below it: the terrain, or the
+        top of a leader pad where the rotor is over that pad."""
+        ix = self.index
+        sx, sy, _, _ = self.hfield_size
+        rotor = data.site_xpos[ix.follower_rotor_site]  # [F, 4, 3]
+        ground = terrain.height_at(self.heights_of(model), rotor[..., :2], sx, sy)
+        pads = data.site_xpos[ix.pad_site]  # [2, 3] top centres
+        rot = data.xmat[ix.leader_body]  # leader base to world
+        local = jnp.einsum("ji,fkpj->fkpi", rot, rotor[:, :, None, :] - pads)  # [F, 4, 2, 3] in the pad frame
+        over = jnp.all(jnp.abs(local[..., :2]) < self.pad_half_size, axis=-1) & (local[..., 2] > 0)
+        surface = jnp.maximum(ground, jnp.max(jnp.where(over, pads[:, 2], -jnp.inf), axis=-1))
+        return rotor[..., 2] - surface
+
+    def _aero_step(self):
+        """(model, data, aero state) -> (data with xfrc_applied on the followers, next aero state)."""
+        ix, acfg = self.index, self.cfg.aero
+        dt = 1.0 / self.cfg.physics_hz
+
+        def external(model, data, wind: AeroState):
+            s = self.sensors(data)
+            rot = data.xmat[ix.follower_body]  # [F, 3, 3]
+            force = jnp.zeros((ix.n_followers, 3))
+            torque = jnp.zeros((ix.n_followers, 3))
+            if acfg.ground_effect > 0:
+                extra = aero.ground_effect_thrust(acfg, data.actuator_force[ix.follower_act],
+                                                  self.rotor_heights(model, data))  # [F, 4]
+                f_rotor = extra[..., None] * rot[:, None, :, 2]  # along each body z, [F, 4, 3]
+                arm = data.site_xpos[ix.follower_rotor_site] - data.xipos[ix.follower_body][:, None]
+                force = force + f_rotor.sum(axis=1)
+                torque = torque + jnp.cross(arm, f_rotor).sum(axis=1)
+            if acfg.downwash > 0:
+                force = force + aero.downwash_force(acfg, s.pos, data.actuator_force[ix.follower_act].sum(-1))
+            if acfg.drag > 0:
+                wind = aero.gust_step(acfg, wind, dt) if acfg.gust_std > 0 else wind
+                force = force + aero.drag_force(acfg, rot, s.vel, wind.wind + wind.gust)
+            xfrc = data.xfrc_applied.at[ix.follower_body].set(jnp.concatenate([force, torque], axis=-1))
+            return data.replace(xfrc_applied=xfrc), wind
+
+        return external
 
     def rollout(self, model: mjx.Model, state: TeamState, vel_sp: jax.Array, record=None):
         """Scan `step` over vel_sp [T, F, 3]; returns (final state, record(state) stacked over T)."""

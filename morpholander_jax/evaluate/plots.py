@@ -1,0 +1,86 @@
+"""Evaluation figures (matplotlib, Agg): landing positions per pad, 3D trajectories, levelling."""
+from __future__ import annotations
+
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from morpholander_jax.evaluate.metrics import touchdowns  # noqa: E402
+from morpholander_jax.evaluate.trajectories import Trajectories  # noqa: E402
+
+
+def _save(fig, path: pathlib.Path) -> pathlib.Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def landing_positions(trajs: dict[str, Trajectories], out: pathlib.Path, rest_s: float = 1.0) -> pathlib.Path:
+    """The paper's panel a: each follower's resting position relative to its pad's centre, in the
+    leader's heading frame (cm), one panel per experiment, the pad square drawn."""
+    fig, axes = plt.subplots(1, len(trajs), figsize=(4.2 * len(trajs), 4.2), squeeze=False)
+    for ax, (name, tr) in zip(axes[0], trajs.items()):
+        td = touchdowns(tr, rest_s)
+        W, T, F = tr.shape
+        n = max(1, int(np.ceil(rest_s / tr.dt - 1e-9)))
+        half = 100 * tr.pad_half
+        ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, color="0.4"))
+        for f in range(F):
+            ok = td[:, f] >= 0
+            if not ok.any():
+                continue
+            w = np.nonzero(ok)[0]
+            t = np.minimum(td[w, f] + n - 1, T - 1)
+            d = tr.pos[w, t, f, :2] - tr.pad[w, t, f, :2]
+            yaw = _yaw(tr.leader_quat[w, t])
+            c, s = np.cos(-yaw), np.sin(-yaw)
+            local = 100 * np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], -1)
+            ax.scatter(local[:, 0], local[:, 1], s=18, label=f"follower {f}")
+        ax.plot(0, 0, "k+", ms=12)
+        lim = max(3.0, half * 0.5)
+        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), aspect="equal", title=f"{name}: landing positions",
+               xlabel="x along leader heading (cm)", ylabel="y (cm)")
+        ax.legend(fontsize=8)
+    return _save(fig, out / "landing_positions.png")
+
+
+def trajectories_3d(trajs: dict[str, Trajectories], out: pathlib.Path, trial: int = 0) -> pathlib.Path:
+    """The paper's panel b: both followers' 3D paths of one trial per experiment, pads drawn."""
+    fig = plt.figure(figsize=(5 * len(trajs), 4.5))
+    for k, (name, tr) in enumerate(trajs.items()):
+        ax = fig.add_subplot(1, len(trajs), k + 1, projection="3d")
+        W, T, F = tr.shape
+        for f in range(F):
+            p = tr.pos[trial, :, f]
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], label=f"follower {f}")
+            ax.scatter(*p[0], marker="o", s=15)
+            pad = tr.pad[trial, -1, f]
+            h = tr.pad_half
+            sq = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
+            ax.plot(pad[0] + sq[:, 0], pad[1] + sq[:, 1], np.full(5, pad[2]), color="k", lw=1)
+        ax.set(title=f"{name}: trial {trial}", xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+        ax.legend(fontsize=8)
+    return _save(fig, out / "trajectories_3d.png")
+
+
+def levelling(tr: Trajectories, name: str, out: pathlib.Path, trial: int = 0) -> pathlib.Path:
+    """The leader's base tilt and its four leg set-points over time (the paper's levelling figure)."""
+    t = np.arange(tr.shape[1]) * tr.dt
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    a1.plot(t, np.degrees(tr.leader_tilt[trial]))
+    a1.set(ylabel="base tilt (deg)", title=f"{name}: leader levelling, trial {trial}")
+    for leg in range(tr.leg_x.shape[-1]):
+        a2.plot(t, 1000 * tr.leg_x[trial, :, leg], label=f"leg {leg}")
+    a2.set(xlabel="time (s)", ylabel="leg set-point x (mm)")
+    a2.legend(fontsize=8, ncol=4)
+    return _save(fig, out / f"levelling_{name}.png")

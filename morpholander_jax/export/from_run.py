@@ -1,0 +1,117 @@
+"""A run folder's latest (or chosen) checkpoint -> the policy `.npz` of `policy_numpy`.
+
+The checkpoint holds brax's full TrainingState; the policy is `params.policy` (brax MLP layers
+`hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers exactly as
+`train.networks.pooled_normalizer` does during training.
+"""
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+
+from morpholander_jax import policy_numpy
+from morpholander_jax.config import ConfigError, from_dict, to_dict
+from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
+from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.config import TrainConfig
+from morpholander_jax.train.networks import OBS_PER_FOLLOWER
+
+
+def load_run_config(run: pathlib.Path) -> TrainConfig:
+    path = pathlib.Path(run) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run}: no config.json (not a run folder)")
+    try:
+        return from_dict(TrainConfig, json.loads(path.read_text()))
+    except (json.JSONDecodeError, ConfigError, TypeError) as e:
+        raise ValueError(f"{path}: unreadable run config ({e})") from None
+
+
+def _pool(mean: np.ndarray, std: np.ndarray, n_followers: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-element statistics [F * 9] -> one mean and std [9] over followers (pooled variance)."""
+    m = mean.reshape(n_followers, OBS_PER_FOLLOWER)
+    s = std.reshape(n_followers, OBS_PER_FOLLOWER)
+    pm = m.mean(axis=0)
+    return pm, np.sqrt(np.mean(s ** 2 + (m - pm) ** 2, axis=0))
+
+
+def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None) -> tuple[dict, dict]:
+    """(header, arrays) of `policy_numpy` from a TrainingState as nested dicts (orbax's restore)."""
+    layers = state["params"]["policy"]["params"]
+    names = sorted(layers, key=lambda k: int(k.rsplit("_", 1)[1]))
+    arrays = {}
+    for i, name in enumerate(names):
+        arrays[f"layer{i}_kernel"] = np.asarray(layers[name]["kernel"])
+        arrays[f"layer{i}_bias"] = np.asarray(layers[name]["bias"])
+    F = cfg.env.system.n_followers
+    if cfg.ppo.normalize_observations:
+        norm = state["normalizer_params"]
+        mean, std = _pool(np.asarray(norm["mean"]["state"]), np.asarray(norm["std"]["state"]), F)
+    else:
+        mean, std = np.zeros(OBS_PER_FOLLOWER), np.ones(OBS_PER_FOLLOWER)
+    arrays.update(obs_mean=mean, obs_std=std)
+    header = {
+        "activation": "swish",
+        "n_layers": len(names),
+        "obs_layout": list(OBS_LAYOUT),
+        "action_layout": list(ACTION_LAYOUT),
+        "action_max": float(cfg.env.task.action_max),
+        "policy_hz": cfg.env.task.policy_hz,
+        "output": "tanh(location) * action_max, location = first 3 outputs of the last layer",
+        "source": source or {},
+        "env_config": to_dict(cfg.env),
+    }
+    return header, arrays
+
+
+def _env_steps(state: dict) -> int:
+    steps = state["env_steps"]
+    if isinstance(steps, dict):  # brax keeps a 64-bit count as two uint32 halves
+        return int(np.asarray(steps["hi"])) * 2 ** 32 + int(np.asarray(steps["lo"]))
+    return int(np.asarray(steps))
+
+
+def run_policy(run: pathlib.Path, step: int | None = None) -> policy_numpy.NumpyPolicy:
+    """The policy of the run's checkpoint at `step` (latest if None), checked, in memory."""
+    run = pathlib.Path(run)
+    cfg = load_run_config(run)
+    if not (run / "checkpoints").is_dir():
+        raise FileNotFoundError(f"{run}: no checkpoints/ folder")
+    ckpts = Checkpoints(run / "checkpoints")
+    try:
+        steps = ckpts.steps()
+        if not steps:
+            raise FileNotFoundError(f"{run}/checkpoints: no checkpoint")
+        if step is None:
+            step = steps[-1]
+        elif step not in steps:
+            raise ValueError(f"{run}/checkpoints: no checkpoint at step {step} (have {steps})")
+        state = ckpts.restore(step)
+    finally:
+        ckpts.close()
+    header, arrays = policy_from_state(state, cfg, {"run": str(run.resolve()), "checkpoint": step,
+                                                    "env_steps": _env_steps(state)})
+    header = dict(header, format=policy_numpy.FORMAT, version=policy_numpy.VERSION)
+    return policy_numpy.NumpyPolicy(header, {k: np.asarray(v, np.float32) for k, v in arrays.items()})
+
+
+def policy_arrays(policy: policy_numpy.NumpyPolicy) -> dict:
+    """The arrays of the file format, back from a loaded policy."""
+    arrays = {"obs_mean": policy.mean, "obs_std": policy.std}
+    for i, (w, b) in enumerate(policy.layers):
+        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
+    return arrays
+
+
+def export_run(run: pathlib.Path, out: pathlib.Path, step: int | None = None, onnx_out: pathlib.Path | None = None
+               ) -> dict:
+    """Write the run's policy to `out` (.npz) and, if asked, `onnx_out`; returns the header.
+    Every check passes before anything is written, and each file is written atomically."""
+    policy = run_policy(run, step)
+    if onnx_out is not None:
+        from morpholander_jax.export.onnx_graph import save_onnx
+        save_onnx(policy, onnx_out)
+    policy_numpy.save(out, policy.header, policy_arrays(policy))
+    return policy.header
