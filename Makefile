@@ -7,6 +7,7 @@ GPU ?= 0
 EXTRA := $(if $(filter 1,$(GPU)),test$(comma)cuda,test)
 comma := ,
 WORLDS ?= 1,16,64,256
+BENCH_FLAGS ?=
 RUN ?= runs/default
 # CONFIG empty: experiments/gpu.py on a GPU, experiments/cpu.py otherwise.
 CONFIG ?=
@@ -33,7 +34,7 @@ test-all: $(STAMP)
 	$(PY) -m pytest -q -m ""
 
 bench: $(STAMP)
-	$(PY) -m morpholander_jax bench --worlds $(WORLDS)
+	$(PY) -m morpholander_jax bench --worlds $(WORLDS) $(BENCH_FLAGS)
 
 demo: $(STAMP)
 	$(PY) -m morpholander_jax demo --out runs/demo

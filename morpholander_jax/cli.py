@@ -5,6 +5,7 @@ Bad input gets a one-line error naming what is wrong and exit status 2, before a
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import sys
@@ -50,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--worlds", type=_world_counts, default=[1, 16, 64, 256], help="comma-separated world counts")
     b.add_argument("--steps", type=_positive(int), default=500, help="physics ticks per timed rollout")
     b.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/bench"))
+    b.add_argument("--env", action="store_true", help="also the landing env's steps/s (randomized worlds, random actions)")
+    b.add_argument("--train", action="store_true",
+                   help="also brax PPO's sustained env steps/s and training compile time (experiments/gpu.py's task)")
+    b.add_argument("--train-steps", type=_positive(int), default=5, help="training steps per timed PPO epoch")
     d = sub.add_parser("demo", parents=[common], help="scripted landing on uneven terrain, with plots")
     d.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
     d.add_argument("--seconds", type=_positive(float), default=10.0)
@@ -94,7 +99,7 @@ def _train(args) -> int:
     from morpholander_jax.config import from_dict
     from morpholander_jax.experiments import load_experiment
     from morpholander_jax.train.config import TrainConfig
-    from morpholander_jax.train.run import check_devices, plan
+    from morpholander_jax.train.run import check_devices, init_distributed, plan
 
     try:
         if args.resume is not None:
@@ -113,6 +118,7 @@ def _train(args) -> int:
                 return _fail("train", f"--out {out} already holds checkpoints; use --resume {out} or another --out")
         validate(cfg)
         plan(cfg)
+        init_distributed(cfg)
         check_devices(cfg)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         return _fail("train", exc)
@@ -188,6 +194,15 @@ def main(argv: list[str] | None = None) -> int:
         from morpholander_jax.bench import format_report, run_bench
         report = run_bench(args.worlds, args.steps, cfg, args.out)
         print(format_report(report))
+        if args.env or args.train:
+            from morpholander_jax.experiments import load_experiment
+            from morpholander_jax.perf import format_perf, run_perf
+            base = load_experiment(pathlib.Path("experiments/gpu.py"))
+            base = dataclasses.replace(base, env=dataclasses.replace(base.env, system=cfg))
+            perf = run_perf(args.worlds, base, args.steps // 10 or 1, args.train_steps, args.env, args.train)
+            print(format_perf(perf))
+            report["perf"] = perf
+            (args.out / "bench.json").write_text(json.dumps(report, indent=2))
         print(f"wrote {args.out / 'bench.json'}")
     elif args.command == "demo":
         from morpholander_jax.demo import run_demo

@@ -69,10 +69,31 @@ class CurriculumConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DistributedConfig:
+    """Multi-host data parallelism through `jax.distributed.initialize` (one process per host,
+    each with its local devices; brax PPO pmaps over them and averages gradients across all).
+    Off: one process and its local devices."""
+    enabled: bool = False
+    coordinator_address: str = ""  # host:port of process 0
+    num_processes: int = 1
+    process_id: int = 0
+
+    def validate(self):
+        if not self.enabled:
+            return
+        require(":" in self.coordinator_address, "coordinator_address",
+                f"must be host:port of process 0, got {self.coordinator_address!r}")
+        require(self.num_processes >= 1, "num_processes", f"must be >= 1, got {self.num_processes}")
+        require(0 <= self.process_id < self.num_processes, "process_id",
+                f"must be in [0, {self.num_processes}), got {self.process_id}")
+
+
+@dataclasses.dataclass(frozen=True)
 class TrainConfig:
     env: EnvConfig = EnvConfig()
     ppo: PPOConfig = PPOConfig()
     curriculum: CurriculumConfig = CurriculumConfig()
+    distributed: DistributedConfig = DistributedConfig()
     seed: int = 0
     keep_checkpoints: int = 3
 

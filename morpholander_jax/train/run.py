@@ -68,18 +68,36 @@ def stage_env(cfg: TrainConfig, stage: Stage) -> LandingEnv:
     return LandingEnv(dataclasses.replace(cfg.env, task=dataclasses.replace(cfg.env.task, stage=stage.name)))
 
 
+def init_distributed(cfg: TrainConfig) -> None:
+    """Join the multi-host run (distributed.enabled); must come before any other jax call."""
+    d = cfg.distributed
+    if d.enabled and not jax.distributed.is_initialized():
+        jax.distributed.initialize(coordinator_address=d.coordinator_address, num_processes=d.num_processes,
+                                   process_id=d.process_id)
+
+
 def check_devices(cfg: TrainConfig) -> int:
-    """Devices brax will use; num_envs and num_eval_envs must split over them."""
+    """Local devices brax will use. Worlds and batches must split evenly over all devices in use:
+    each device steps num_envs / D worlds and takes batch_size / D samples of every minibatch."""
     n = jax.local_device_count()
     if cfg.ppo.max_devices_per_host:
         n = min(n, cfg.ppo.max_devices_per_host)
     total = n * jax.process_count()
-    if cfg.ppo.num_envs % total:
-        raise ValueError(f"ppo.num_envs = {cfg.ppo.num_envs} must be a multiple of the {total} devices in use")
+    for key in ("num_envs", "batch_size"):
+        value = getattr(cfg.ppo, key)
+        if value % total:
+            raise ValueError(f"ppo.{key} = {value} must be a multiple of the {total} devices in use "
+                             f"({n} per host x {jax.process_count()} hosts)")
     return n
 
 
-def _ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
+def process_folder(out: pathlib.Path) -> pathlib.Path:
+    """Process 0 of a multi-host run writes the run folder; process i > 0 its own `process_i/`."""
+    i = jax.process_index()
+    return out if i == 0 else out / f"process_{i}"
+
+
+def ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
     p = cfg.ppo
     return dict(
         num_envs=p.num_envs, num_eval_envs=p.num_eval_envs, episode_length=cfg.env.episode_steps,
@@ -96,7 +114,8 @@ def _ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
 
 def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progress: bool = True) -> dict:
     """Train (or continue) the run in `out`; returns the final summary (also final.json)."""
-    out = pathlib.Path(out)
+    init_distributed(cfg)
+    out = process_folder(pathlib.Path(out))
     stages = plan(cfg)
     check_devices(cfg)
     out.mkdir(parents=True, exist_ok=True)
@@ -143,7 +162,7 @@ def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progre
             with hook.installed():
                 ppo.train(env, num_timesteps=remaining * stage.steps_per_epoch * cfg.ppo.env_steps_per_training_step,
                           num_evals=remaining + 1, seed=cfg.seed, progress_fn=progress,
-                          policy_params_fn=save_checkpoint, **_ppo_kwargs(cfg, env))
+                          policy_params_fn=save_checkpoint, **ppo_kwargs(cfg, env))
             if hook.calls == 0:
                 raise RuntimeError("brax did not pass its TrainingState through the hook; see train/state_hook.py")
             latest = hook.latest_host()

@@ -1,0 +1,24 @@
+"""The throughput benchmark's configurations are valid brax PPO setups at every world count."""
+import pytest
+
+from morpholander_jax.config import validate
+from morpholander_jax.perf import format_perf, train_config
+from morpholander_jax.train.config import TrainConfig
+from morpholander_jax.train.run import plan
+
+
+@pytest.mark.parametrize("worlds", [8, 32, 1024, 4096, 16384])
+def test_train_bench_config_is_valid(worlds):
+    cfg = train_config(worlds, 5, TrainConfig())
+    validate(cfg)
+    stages = plan(cfg)
+    assert [s.name for s in stages] == ["land"] and stages[0].epochs == 2 and stages[0].steps_per_epoch == 5
+    assert cfg.ppo.batch_size * cfg.ppo.num_minibatches == 4 * worlds or worlds < 8
+
+
+def test_format_perf_tables():
+    report = {"env": [{"worlds": 64, "compile_s": 3.0, "env_steps_per_s": 1.5e4, "physics_steps_per_s": 1.5e5,
+                       "peak_memory_gib": None}],
+              "train": [{"worlds": 64, "compile_s": 40.0, "train_sps": 2e5, "epoch_s": 1.25, "peak_memory_gib": 2.5}]}
+    text = format_perf(report)
+    assert "| 64 | 3.0 | 1.5e+04 | 1.5e+05 | - |" in text and "| 64 | 40.0 | 2e+05 | 1.25 | 2.5 |" in text
