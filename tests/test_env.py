@@ -24,7 +24,8 @@ def _wrapped(scenario, stage="land", episode_s=0.2):
 
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize("scenario, stage", [("even", "land"), ("uneven", "land"), ("relocated", "land"),
-                                             ("even", "hold")])
+                                             # the hold stage also runs in test_ppo_reward_rises
+                                             pytest.param("even", "hold", marks=pytest.mark.slow)])
 def test_scenario_steps_finite(scenario, stage):
     env, wenv = _wrapped(scenario, stage)
     F = env.n_followers
@@ -102,6 +103,7 @@ def test_blowup_ends_episode_and_stays_contained():
     assert float(good.done) == 0.0 and float(good.metrics["blowup"]) == 0.0
 
 
+@pytest.mark.slow  # 1 min; test_eval_lands_and_writes_everything lands a guidance law end to end by default
 @pytest.mark.timeout(900)
 def test_scripted_guidance_lands_and_is_counted():
     """A hand-written guidance law on the noisy Delta s (climb when far, then P-control onto the
