@@ -1,6 +1,5 @@
 """The landing environment: jit, shapes and finiteness per scenario, reward terms by hand,
 per-world terrains, fresh resets and blow-up containment."""
-import dataclasses
 import functools
 
 import jax

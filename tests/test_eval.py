@@ -1,6 +1,5 @@
 """Evaluation: metrics on hand-made trajectories, held-out terrains, the eval command end to end."""
 import json
-import pathlib
 
 import jax
 import mujoco

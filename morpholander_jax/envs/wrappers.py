@@ -34,6 +34,11 @@ def heldout_terrain_ids(seed: int, n: int) -> np.ndarray:
     return ((2 * (seed * n + np.arange(n)) + 1) % 2 ** 31).astype(np.int32)
 
 
+def terrain_of(team, tid) -> jax.Array:
+    """The terrain heights [nrow, ncol] of terrain id `tid`."""
+    return team.terrain_heights(jax.random.PRNGKey(tid))
+
+
 def randomization_fn(env: LandingEnv, terrain_ids: np.ndarray | None = None) -> Callable:
     """terrain_ids [W]: fixed terrain ids (evaluation); None draws even ids from each world's key."""
     team, cfg = env.team, env.cfg
@@ -47,7 +52,7 @@ def randomization_fn(env: LandingEnv, terrain_ids: np.ndarray | None = None) -> 
         def one(key, tid):
             k_t, k_m, k_tau = jax.random.split(key, 3)
             tid = training_terrain_id(k_t) if terrain_ids is None else tid
-            heights = team.terrain_heights(jax.random.PRNGKey(tid)) if uneven else jnp.zeros(team.hfield_shape)
+            heights = terrain_of(team, tid) if uneven else jnp.zeros(team.hfield_shape)
             hfield = team.with_terrain(model, heights).hfield_data
             mass = model.body_mass.at[ix.follower_body].multiply(
                 1.0 + jax.random.uniform(k_m, (F,), minval=-r.mass, maxval=r.mass))

@@ -34,10 +34,15 @@ def resting(tr: Trajectories) -> np.ndarray:
     return ok & live_mask(tr)[..., None]
 
 
+def rest_steps(tr: Trajectories, rest_s: float) -> int:
+    """Policy steps in a rest window of rest_s seconds."""
+    return max(1, math.ceil(rest_s / tr.dt - 1e-9))
+
+
 def touchdowns(tr: Trajectories, rest_s: float = 1.0) -> np.ndarray:
     """[W, F] int: index of the touchdown step, -1 where the follower never rested rest_s."""
     rest = resting(tr)
-    n = max(1, math.ceil(rest_s / tr.dt - 1e-9))
+    n = rest_steps(tr, rest_s)
     W, T, F = rest.shape
     # run[t] = number of consecutive resting steps ending at t
     run = np.zeros((W, T, F), np.int32)
@@ -69,7 +74,7 @@ def experiment_metrics(tr: Trajectories, rest_s: float = 1.0) -> dict:
     """Metrics for one experiment: `overall` and one entry per follower, plus per-trial arrays."""
     W, T, F = tr.shape
     td = touchdowns(tr, rest_s)
-    n = max(1, math.ceil(rest_s / tr.dt - 1e-9))
+    n = rest_steps(tr, rest_s)
     ok = td >= 0
     end = np.clip(td + n - 1, 0, T - 1)
     w_idx, f_idx = np.meshgrid(np.arange(W), np.arange(F), indexing="ij")

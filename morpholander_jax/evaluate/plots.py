@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from morpholander_jax.evaluate.metrics import touchdowns  # noqa: E402
+from morpholander_jax.evaluate.metrics import rest_steps, touchdowns  # noqa: E402
 from morpholander_jax.evaluate.trajectories import Trajectories  # noqa: E402
 
 
@@ -32,7 +32,7 @@ def landing_positions(trajs: dict[str, Trajectories], out: pathlib.Path, rest_s:
     for ax, (name, tr) in zip(axes[0], trajs.items()):
         td = touchdowns(tr, rest_s)
         W, T, F = tr.shape
-        n = max(1, int(np.ceil(rest_s / tr.dt - 1e-9)))
+        n = rest_steps(tr, rest_s)
         half = 100 * tr.pad_half
         ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, color="0.4"))
         for f in range(F):

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from morpholander_jax.config import from_dict, override, require, validate
 from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.envs.wrappers import terrain_of
 from morpholander_jax.evaluate import plots, report, video
 from morpholander_jax.evaluate.metrics import experiment_metrics
 from morpholander_jax.evaluate.rollout import run_trials
@@ -87,7 +88,7 @@ def evaluate(policy: NumpyPolicy, label: str, protocol: Protocol, out: pathlib.P
             team = Team(cfg.system)
             heights = None
             if name == "uneven":
-                heights = np.asarray(team.terrain_heights(jax.random.PRNGKey(int(tr.terrain_ids[0]))))
+                heights = np.asarray(terrain_of(team, int(tr.terrain_ids[0])))
             gif = out / f"landing_{name}.gif"
             why = video.render_gif(team.mj_model, team.index.hfield, heights, tr.qpos[0],
                                    tr.dt, gif, np.concatenate([tr.pad[0, 0], tr.pos[0, 0]]))

@@ -1,8 +1,8 @@
 """A run folder's latest (or chosen) checkpoint -> the policy `.npz` of `policy_numpy`.
 
 The checkpoint holds brax's full TrainingState; the policy is `params.policy` (brax MLP layers
-`hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers exactly as
-`train.networks.pooled_normalizer` does during training.
+`hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
+`train.networks.pool_stats` that training uses.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from morpholander_jax.config import ConfigError, from_dict, to_dict
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
 from morpholander_jax.train.checkpoint import Checkpoints
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.networks import OBS_PER_FOLLOWER
+from morpholander_jax.train.networks import OBS_PER_FOLLOWER, pool_stats
 
 
 def load_run_config(run: pathlib.Path) -> TrainConfig:
@@ -27,14 +27,6 @@ def load_run_config(run: pathlib.Path) -> TrainConfig:
         return from_dict(TrainConfig, json.loads(path.read_text()))
     except (json.JSONDecodeError, ConfigError, TypeError) as e:
         raise ValueError(f"{path}: unreadable run config ({e})") from None
-
-
-def _pool(mean: np.ndarray, std: np.ndarray, n_followers: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-element statistics [F * 9] -> one mean and std [9] over followers (pooled variance)."""
-    m = mean.reshape(n_followers, OBS_PER_FOLLOWER)
-    s = std.reshape(n_followers, OBS_PER_FOLLOWER)
-    pm = m.mean(axis=0)
-    return pm, np.sqrt(np.mean(s ** 2 + (m - pm) ** 2, axis=0))
 
 
 def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None) -> tuple[dict, dict]:
@@ -48,7 +40,7 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
     F = cfg.env.system.n_followers
     if cfg.ppo.normalize_observations:
         norm = state["normalizer_params"]
-        mean, std = _pool(np.asarray(norm["mean"]["state"]), np.asarray(norm["std"]["state"]), F)
+        mean, std = pool_stats(np.asarray(norm["mean"]["state"]), np.asarray(norm["std"]["state"]), F)
     else:
         mean, std = np.zeros(OBS_PER_FOLLOWER), np.ones(OBS_PER_FOLLOWER)
     arrays.update(obs_mean=mean, obs_std=std)

@@ -17,7 +17,6 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from flax import struct
 from mujoco import mjx
@@ -261,17 +260,17 @@ class Team:
         def external(model, data, wind: AeroState):
             s = self.sensors(data)
             rot = data.xmat[ix.follower_body]  # [F, 3, 3]
+            thrust = data.actuator_force[ix.follower_act]  # [F, 4] rotor thrusts (N)
             force = jnp.zeros((ix.n_followers, 3))
             torque = jnp.zeros((ix.n_followers, 3))
             if acfg.ground_effect > 0:
-                extra = aero.ground_effect_thrust(acfg, data.actuator_force[ix.follower_act],
-                                                  self.rotor_heights(model, data))  # [F, 4]
+                extra = aero.ground_effect_thrust(acfg, thrust, self.rotor_heights(model, data))  # [F, 4]
                 f_rotor = extra[..., None] * rot[:, None, :, 2]  # along each body z, [F, 4, 3]
                 arm = data.site_xpos[ix.follower_rotor_site] - data.xipos[ix.follower_body][:, None]
                 force = force + f_rotor.sum(axis=1)
                 torque = torque + jnp.cross(arm, f_rotor).sum(axis=1)
             if acfg.downwash > 0:
-                force = force + aero.downwash_force(acfg, s.pos, data.actuator_force[ix.follower_act].sum(-1))
+                force = force + aero.downwash_force(acfg, s.pos, thrust.sum(-1))
             if acfg.drag > 0:
                 wind = aero.gust_step(acfg, wind, dt) if acfg.gust_std > 0 else wind
                 force = force + aero.drag_force(acfg, rot, s.vel, wind.wind + wind.gust)

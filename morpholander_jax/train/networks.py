@@ -21,14 +21,20 @@ OBS_PER_FOLLOWER = 9
 ACT_PER_FOLLOWER = 3
 
 
-def pooled_normalizer(params, n_followers: int):
-    """brax running statistics for obs['state'] [F * 9] -> the same with the followers pooled:
-    mean_k = mean_f m_fk, var_k = mean_f (s_fk^2 + (m_fk - mean_k)^2), tiled back to [F * 9]."""
-    sel = networks.normalizer_select(params, "state")
-    mean = sel.mean.reshape(n_followers, OBS_PER_FOLLOWER)
-    std = sel.std.reshape(n_followers, OBS_PER_FOLLOWER)
+def pool_stats(mean, std, n_followers: int):
+    """Per-element statistics [F * 9] -> one mean and std [9] pooled over followers:
+    mean_k = mean_f m_fk, var_k = mean_f (s_fk^2 + (m_fk - mean_k)^2). numpy or jnp arrays."""
+    mean = mean.reshape(n_followers, OBS_PER_FOLLOWER)
+    std = std.reshape(n_followers, OBS_PER_FOLLOWER)
     m = mean.mean(axis=0)
-    s = jnp.sqrt(jnp.mean(std ** 2 + (mean - m) ** 2, axis=0))
+    return m, ((std ** 2 + (mean - m) ** 2).mean(axis=0)) ** 0.5
+
+
+def pooled_normalizer(params, n_followers: int):
+    """brax running statistics for obs['state'] [F * 9] -> the same with the followers pooled
+    (`pool_stats`), tiled back to [F * 9]."""
+    sel = networks.normalizer_select(params, "state")
+    m, s = pool_stats(sel.mean, sel.std, n_followers)
     return sel.replace(mean=jnp.tile(m, n_followers), std=jnp.tile(s, n_followers))
 
 
