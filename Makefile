@@ -13,11 +13,13 @@ RUN ?= runs/default
 CONFIG ?=
 SET ?=
 
+SWEEP ?= experiments/sweep_cpu.py
+SWEEP_OUT ?= runs/sweep_cpu
 TRIALS ?= 16
 EXPERIMENT ?= all
 EVAL_SET ?=
 
-.PHONY: install test test-all bench demo train resume export eval clean
+.PHONY: install test test-all bench demo train resume export eval sweep clean
 
 install: $(STAMP)
 
@@ -50,6 +52,9 @@ export: $(STAMP)
 
 eval: $(STAMP)
 	$(PY) -m morpholander_jax eval --policy $(RUN) --experiment $(EXPERIMENT) --trials $(TRIALS) --out $(RUN)/eval $(foreach s,$(EVAL_SET),--set $(s))
+
+sweep: $(STAMP)
+	$(PY) -m morpholander_jax sweep --config $(SWEEP) --out $(SWEEP_OUT) $(foreach s,$(SET),--set $(s))
 
 clean:
 	rm -rf $(VENV) .jax_cache runs

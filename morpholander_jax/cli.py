@@ -1,4 +1,4 @@
-"""Command line: `python -m morpholander_jax {train,eval,export,bench,demo} ...`.
+"""Command line: `python -m morpholander_jax {train,eval,export,sweep,bench,demo} ...`.
 
 Bad input gets a one-line error naming what is wrong and exit status 2, before any work.
 """
@@ -11,6 +11,17 @@ import pathlib
 import sys
 
 from morpholander_jax.config import ConfigError, override, to_json, validate
+
+
+SWEEP_HELP = """Train every member of a sweep (experiments/sweep_*.py: grid, random draws, seeds),
+evaluate each with the eval protocol, and write sweep.csv, sweep.md and sweep.png.
+
+Batched keys (members differing only in these train together, vmapped in one XLA program):
+  {batched}
+Every other key (world and batch counts, networks, scenario, curriculum.hold_fraction, task
+geometry, env.reward.xi_radius, ...) changes the program: members differing there train one
+group after another in this process. Running a sweep again into the same --out resumes it:
+finished members are skipped."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,6 +50,11 @@ def _positive(cast):
             raise argparse.ArgumentTypeError(f"expected a positive {cast.__name__}, got {value}")
         return value
     return parse
+
+
+def _batched_keys() -> str:
+    from morpholander_jax.train.config import BATCHED_KEYS  # jax-free: keeps --help fast
+    return ", ".join(BATCHED_KEYS)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,6 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "system.n_followers=3)")
     e.add_argument("--no-video", action="store_true", help="skip the GIFs")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w = sub.add_parser("sweep", help="train many configurations at once and rank them with the eval protocol",
+                       description=SWEEP_HELP.format(batched=_batched_keys()), formatter_class=argparse.RawDescriptionHelpFormatter)
+    w.add_argument("--config", type=pathlib.Path, required=True, help="experiment file defining SWEEP")
+    w.add_argument("--out", type=pathlib.Path, default=None, help="sweep folder (default runs/<config name>)")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a SweepConfig field, dotted (e.g. seeds=3, base.ppo.num_envs=64, protocol.trials=4)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
     x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX)")
     x.add_argument("--run", type=pathlib.Path, required=True, help="run folder")
     x.add_argument("--out", type=pathlib.Path, default=None, help="policy .npz (default <run>/policy.npz)")
@@ -174,6 +197,28 @@ def _export(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from morpholander_jax.experiments import load_sweep
+    from morpholander_jax.sweep.run import check_folder, groups
+
+    try:
+        sweep = override(load_sweep(args.config), args.set)
+        validate(sweep)
+        out = args.out or pathlib.Path("runs") / args.config.stem
+        check_folder(sweep, out)
+        plan_groups = groups(sweep)
+    except (ConfigError, ValueError) as exc:
+        return _fail("sweep", exc)
+    print(f"{sum(map(len, plan_groups))} members in {len(plan_groups)} batched group(s) of "
+          f"{', '.join(str(len(g)) for g in plan_groups)}")
+    from morpholander_jax.sweep.report import markdown
+    from morpholander_jax.sweep.run import run_sweep
+    rows = run_sweep(sweep, out, show_progress=not args.no_progress)
+    print(markdown(rows, []).split("\n\n")[0])
+    print(f"wrote {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "train":
@@ -182,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
         return _eval(args)
     if args.command == "export":
         return _export(args)
+    if args.command == "sweep":
+        return _sweep(args)
     from morpholander_jax.system import SystemConfig  # heavy imports after argument checks
 
     try:

@@ -79,6 +79,16 @@ def set_path(cfg, key: str, text: str, _prefix: str = ""):
     return dataclasses.replace(cfg, **{head: _parse(text, _resolve_type(type(cfg), head), full)})
 
 
+def get_path(cfg, key: str):
+    """The value at dotted `key` (ConfigError if there is none)."""
+    value = cfg
+    for i, part in enumerate(key.split(".")):
+        if not dataclasses.is_dataclass(value) or part not in _fields(value):
+            raise ConfigError(f"unknown config key '{key}'")
+        value = getattr(value, part)
+    return value
+
+
 def override(cfg, assignments: typing.Iterable[str]):
     """Apply `key=value` strings in order; raise ConfigError on the first bad one."""
     for item in assignments:

@@ -1,4 +1,5 @@
-"""Loading experiment files: Python files in experiments/ that define `CONFIG` (a TrainConfig)."""
+"""Loading experiment files: Python files in experiments/ that define `CONFIG` (a TrainConfig)
+or, for sweeps, `SWEEP` (a SweepConfig)."""
 from __future__ import annotations
 
 import importlib.util
@@ -7,9 +8,7 @@ import pathlib
 from morpholander_jax.config import ConfigError
 
 
-def load_experiment(path: pathlib.Path):
-    from morpholander_jax.train.config import TrainConfig
-
+def _load(path: pathlib.Path, name: str, cls):
     path = pathlib.Path(path)
     if not path.is_file():
         raise ConfigError(f"--config {path}: no such file")
@@ -19,7 +18,17 @@ def load_experiment(path: pathlib.Path):
         spec.loader.exec_module(module)
     except ConfigError as exc:
         raise ConfigError(f"--config {path}: {exc}") from None
-    cfg = getattr(module, "CONFIG", None)
-    if not isinstance(cfg, TrainConfig):
-        raise ConfigError(f"--config {path}: must define CONFIG = TrainConfig(...)")
-    return cfg
+    value = getattr(module, name, None)
+    if not isinstance(value, cls):
+        raise ConfigError(f"--config {path}: must define {name} = {cls.__name__}(...)")
+    return value
+
+
+def load_experiment(path: pathlib.Path):
+    from morpholander_jax.train.config import TrainConfig
+    return _load(path, "CONFIG", TrainConfig)
+
+
+def load_sweep(path: pathlib.Path):
+    from morpholander_jax.sweep.spec import SweepConfig
+    return _load(path, "SWEEP", SweepConfig)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
-from morpholander_jax.envs.rewards import reward_terms
+from morpholander_jax.envs.rewards import combine, reward_basis, reward_terms, weights_of
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 
 W = 4
@@ -71,6 +71,22 @@ def test_reward_terms_by_hand():
     done = reward_terms(cfg, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
     np.testing.assert_allclose(done["landed"], 10.0 + 7 * 2.0 * 2, rtol=1e-6)  # xi for the 7 steps left
 
+
+
+def test_reward_basis_recombines_to_any_weights():
+    """The sweep's batched reward weights: sum_k w_k basis_k equals the reward computed with w."""
+    cfg = RewardConfig()
+    other = RewardConfig(distance=2.0, alpha=0.05, beta=0.3, gamma=0.0, xi=3.0, landed=1.0, crashed=7.0)
+    delta = jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
+                       [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])
+    for args in [(jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0)),
+                 (jnp.zeros(2), jnp.array(1.0), jnp.array(0.0)), (jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0))]:
+        basis = reward_basis(cfg, delta, action, *args, jnp.array(7.0))
+        want = sum(reward_terms(other, delta, action, *args, jnp.array(7.0)).values())
+        np.testing.assert_allclose(combine(weights_of(other), basis), want, rtol=1e-6)
+        np.testing.assert_allclose(combine(weights_of(cfg), basis),
+                                   sum(reward_terms(cfg, delta, action, *args, jnp.array(7.0)).values()), rtol=1e-6)
 
 def test_worlds_get_distinct_terrains_masses_and_lags():
     env = LandingEnv(EnvConfig(task=TaskConfig(scenario="uneven")))

@@ -25,7 +25,9 @@ TINY = ["ppo.num_envs=8", "ppo.batch_size=8", "ppo.num_minibatches=2", "ppo.unro
         "ppo.num_updates_per_batch=1", "ppo.num_evals=4", "ppo.num_eval_envs=4", "ppo.num_timesteps=960",
         "env.task.episode_s=1.0", "curriculum.hold_fraction=0", "ppo.policy_hidden=(16,)", "ppo.value_hidden=(32,)"]
 # Stage 1 (position hold) only: the quickest signal. Measured on 2 CPU cores with this seed:
-# eval return -58.9 at step 0 -> -48.3 at 28160 steps, landing error 22.1 -> 20.1 cm.
+# eval return -58.9 at step 0 -> -51.1 at 28160 steps; its distance term (the summed distance to
+# the hover point) -51.5 -> -42.2. The end-of-episode horizontal error (22.1 -> 24.2 cm, std 5 cm
+# over 16 episodes) is too noisy at this size to test.
 LEARN = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.unroll_length=10",
          "ppo.num_updates_per_batch=8", "ppo.num_evals=3", "ppo.num_eval_envs=16", "ppo.num_timesteps=28160",
          "env.task.episode_s=2.0", "env.task.start_distance=0.6", "curriculum.hold_fraction=1",
@@ -47,15 +49,26 @@ def test_ppo_reward_rises(tmp_path):
     rows = [r for r in read_metrics(tmp_path / "learn" / "metrics.jsonl") if "eval/episode_reward" in r]
     first, last = rows[0]["eval/episode_reward"], rows[-1]["eval/episode_reward"]
     assert last > first + 0.1 * abs(first), (first, last)
-    assert rows[-1]["eval/episode_landing_error_cm"] < rows[0]["eval/episode_landing_error_cm"]
+    near0, near1 = rows[0]["eval/episode_reward/distance"], rows[-1]["eval/episode_reward/distance"]
+    assert near1 > near0 + 0.1 * abs(near0), (near0, near1)
     assert summary["env_steps"] >= 28160
     assert (tmp_path / "learn" / "learning_curve.png").stat().st_size > 0
     assert json.loads((tmp_path / "learn" / "config.json").read_text())["ppo"]["num_envs"] == 32
     assert any((tmp_path / "learn" / "tensorboard").iterdir())
 
 
+@pytest.fixture
+def no_persistent_cache():
+    """Compile in this process rather than load TINY's programs from the persistent cache: on
+    this 2-core CPU machine, loading them there (written by the SIGKILL test's subprocesses, or
+    earlier in the session) has segfaulted inside jax's cache reader in full-suite runs."""
+    jax.config.update("jax_enable_compilation_cache", False)
+    yield
+    jax.config.update("jax_enable_compilation_cache", True)
+
+
 @pytest.mark.timeout(1200)
-def test_same_seed_same_parameters(tmp_path):
+def test_same_seed_same_parameters(tmp_path, no_persistent_cache):
     cfg = override(TrainConfig(), TINY)
     train(cfg, tmp_path / "a", show_progress=False)
     train(cfg, tmp_path / "b", show_progress=False)

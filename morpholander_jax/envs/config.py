@@ -93,6 +93,10 @@ class RewardConfig:
         require(self.xi_radius > 0, "xi_radius", "must be > 0")
 
 
+# The weights of RewardConfig (every term is linear in them; xi_radius, a threshold, is not one).
+REWARD_WEIGHTS = ("distance", "alpha", "beta", "gamma", "xi", "landed", "crashed")
+
+
 @dataclasses.dataclass(frozen=True)
 class RandomizeConfig:
     """Per-world domain randomization (drawn once per world by brax's randomization_fn) and noise."""

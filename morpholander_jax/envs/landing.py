@@ -24,7 +24,7 @@ from mujoco import mjx
 from morpholander_jax.config import validate
 from morpholander_jax.envs import scenarios
 from morpholander_jax.envs.config import EnvConfig
-from morpholander_jax.envs.rewards import TERMS, reward_terms
+from morpholander_jax.envs.rewards import TERMS, WEIGHTS, reward_basis, reward_terms
 from morpholander_jax.sim import terrain
 from morpholander_jax.system import Team
 from morpholander_jax.system.team import TeamState, quat_tilt
@@ -131,6 +131,7 @@ class LandingEnv(Env):
             "landed": jnp.zeros((F,), bool),
             "glide_start": start.leader_pose,
             "glide_goal": start.glide_goal,
+            "reward_basis": {w: jnp.zeros(()) for w in WEIGHTS},
         }
         delta, true_delta, _, s = self._observe(ts.data, info, hover, k_obs)
         obs = {"state": delta.reshape(-1),
@@ -196,9 +197,12 @@ class LandingEnv(Env):
                              finished.astype(jnp.float32), remaining)
         reward = sum(terms.values())
         reward = jnp.where(ok, reward, 0.0)
+        basis = reward_basis(cfg.reward, true_delta, vel_sp, landed_now, crash.astype(jnp.float32),
+                             finished.astype(jnp.float32), remaining)
+        basis = {w: jnp.where(ok, b, 0.0) for w, b in basis.items()}
 
         info.update(rng=key, tick=tick, prev_target=tp, prev_target_vel=tv, prev_vel=s.vel,
-                    rest_ticks=rest_ticks, landed=landed)
+                    rest_ticks=rest_ticks, landed=landed, reward_basis=basis)
         end = done.astype(jnp.float32)
         metrics = dict(state.metrics)  # keep keys wrappers add (brax's evaluator adds "reward")
         metrics.update({f"reward/{name}": value for name, value in terms.items()})

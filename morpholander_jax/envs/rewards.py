@@ -9,12 +9,20 @@ a crash costs `crashed` plus the distance cost of the remaining steps as if the 
 where they crashed, and finishing early earns the xi bonus of the remaining steps.
 Each term returns [F] (already weighted and signed); `reward_terms` returns them by name, and the
 environment logs every one as `reward/<name>` summed over followers.
+
+Every term is linear in the weights of WEIGHTS (xi_radius, a threshold, is not a weight), so the
+reward under any weights w is sum_k w_k * basis_k with `reward_basis` (each weight alone at 1).
+The environment records the basis, and a sweep trains members with different weights on one
+batch of worlds by recombining it (envs/wrappers.py, `Reweighted`).
 """
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 
+from morpholander_jax.envs.config import REWARD_WEIGHTS as WEIGHTS
 from morpholander_jax.envs.config import RewardConfig
 
 
@@ -58,3 +66,20 @@ def reward_terms(cfg: RewardConfig, delta, action, landed_now, crashed, finished
     """Every term summed over followers: name -> scalar."""
     return {name: jnp.sum(fn(cfg, delta, action, landed_now, crashed, finished, remaining))
             for name, fn in TERMS.items()}
+
+
+
+def weights_of(cfg: RewardConfig) -> dict[str, float]:
+    return {w: getattr(cfg, w) for w in WEIGHTS}
+
+
+def reward_basis(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining) -> dict[str, jax.Array]:
+    """Weight name -> [] reward with that weight 1 and every other weight 0 (xi_radius kept)."""
+    zero = dataclasses.replace(cfg, **{w: 0.0 for w in WEIGHTS})
+    return {w: sum(reward_terms(dataclasses.replace(zero, **{w: 1.0}), delta, action, landed_now, crashed,
+                                finished, remaining).values()) for w in WEIGHTS}
+
+
+def combine(weights: dict, basis: dict) -> jax.Array:
+    """sum_k weights[k] * basis[k]; weights may be traced (one member of a sweep)."""
+    return sum(weights[w] * basis[w] for w in WEIGHTS)

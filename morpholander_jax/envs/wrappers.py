@@ -9,7 +9,9 @@ evaluation uses odd ones (`heldout_terrain_ids`), so no evaluated terrain was ev
 
 `wrap_for_training` is brax's `envs.training.wrap` with one change: a finished episode restarts
 from a fresh `reset` (new start positions, leader pose, noise), where brax's AutoResetWrapper
-replays each world's first state forever.
+replays each world's first state forever. Given `reward_weights`, the reward is recombined from
+the env's reward basis with those (possibly traced) weights (`Reweighted`), below the episode
+counter so that episode sums use them too.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from brax.envs.base import State, Wrapper
 from brax.envs.wrappers.training import DomainRandomizationVmapWrapper, EpisodeWrapper, VmapWrapper
 
 from morpholander_jax.envs.landing import LandingEnv
+from morpholander_jax.envs.rewards import combine
 
 
 def training_terrain_id(key: jax.Array) -> jax.Array:
@@ -101,11 +104,25 @@ class FreshResetWrapper(Wrapper):
                              obs=jax.tree.map(pick, fresh.obs, state.obs), info=info)
 
 
+class Reweighted(Wrapper):
+    """The reward under other weights: sum_k weights[k] * info['reward_basis'][k] (envs/rewards.py).
+    weights: name -> [] (one sweep member's values; traced inside a batched sweep)."""
+
+    def __init__(self, env, weights: dict):
+        super().__init__(env)
+        self._weights = weights
+
+    def step(self, state: State, action: jax.Array) -> State:
+        state = self.env.step(state, action)
+        return state.replace(reward=combine(self._weights, state.info["reward_basis"]))
+
+
 def wrap_for_training(env: LandingEnv, episode_length: int = 400, action_repeat: int = 1,
-                      randomization_fn: Callable | None = None) -> Wrapper:
+                      randomization_fn: Callable | None = None, reward_weights: dict | None = None) -> Wrapper:
     """brax's training wrap (vmap or domain randomization, episode counter) with fresh resets."""
     if randomization_fn is None:
         batched = VmapWrapper(env)
     else:
         batched = DomainRandomizationVmapWrapper(env, randomization_fn)
-    return FreshResetWrapper(EpisodeWrapper(batched, episode_length, action_repeat), batched.reset)
+    inner = batched if reward_weights is None else Reweighted(batched, reward_weights)
+    return FreshResetWrapper(EpisodeWrapper(inner, episode_length, action_repeat), batched.reset)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from morpholander_jax.config import require
-from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.envs.config import REWARD_WEIGHTS, EnvConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,3 +101,10 @@ class TrainConfig:
         require(self.keep_checkpoints >= 1, "keep_checkpoints", "must be >= 1")
         require(self.env.task.stage == "land", "env.task.stage",
                 "is set per curriculum stage; leave it 'land' and use curriculum.hold_fraction")
+
+
+# Keys a sweep trains batched (train/batched.py): numbers that enter the traced program only.
+BATCHED_PPO_KEYS = ("learning_rate", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
+                    "reward_scaling", "max_grad_norm")
+BATCHED_KEYS = (("seed",) + tuple(f"ppo.{k}" for k in BATCHED_PPO_KEYS)
+                + tuple(f"env.reward.{w}" for w in REWARD_WEIGHTS))

@@ -14,11 +14,12 @@ PANELS = (("eval/episode_reward", "episode return"), ("eval/episode_landing_erro
           ("eval/episode_success", "success rate"), ("eval/episode_crash", "crash rate"))
 
 
-def learning_curve(run: pathlib.Path, out: pathlib.Path | None = None) -> pathlib.Path:
-    rows = [r for r in read_metrics(pathlib.Path(run) / "metrics.jsonl") if "eval/episode_reward" in r]
+def learning_curve(run: pathlib.Path, out: pathlib.Path | None = None, panels=PANELS) -> pathlib.Path:
+    """panels: (metrics key, title) per panel; rows without the first key are skipped."""
+    rows = [r for r in read_metrics(pathlib.Path(run) / "metrics.jsonl") if panels[0][0] in r]
     out = out or pathlib.Path(run) / "learning_curve.png"
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 3.2))
-    for ax, (key, label) in zip(axes, PANELS):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
+    for ax, (key, label) in zip(axes, panels):
         ax.plot([r["step"] for r in rows if key in r], [r[key] for r in rows if key in r], marker="o")
         ax.set_xlabel("env steps")
         ax.set_title(label)

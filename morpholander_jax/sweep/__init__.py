@@ -1,0 +1,1 @@
+"""Hyperparameter sweeps (issue D): specs, batched training of members, tables."""

@@ -1,0 +1,173 @@
+"""Run a sweep: members grouped by program structure, each group trained batched, then evaluated.
+
+Folder: sweep.json (the resolved sweep), members/<id>/ (a run folder each: config.json,
+values.json, metrics.jsonl, checkpoints/, learning_curve.png, eval/ from issue C's protocol,
+row.json once finished), groups.json (wall-clock per group and, with compare_sequential, the
+batched against sequential times), sweep.csv, sweep.md and sweep.png.
+
+A member with row.json is finished and skipped when the sweep is run again (resume); unfinished
+members are trained again from the start, batched with the other unfinished members of their
+group (a member trains the same in any batch).
+"""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import pathlib
+import shutil
+import time
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from morpholander_jax.config import ConfigError, to_dict, to_json
+from morpholander_jax.evaluate.protocol import evaluate
+from morpholander_jax.export.from_run import run_policy
+from morpholander_jax.sweep import report
+from morpholander_jax.sweep.spec import SweepConfig, members
+from morpholander_jax.train.batched import BatchedPPO, hyper_of, structure
+from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.plots import learning_curve
+from morpholander_jax.train.run import plan
+from morpholander_jax.train.state_hook import env_steps
+
+MEMBER_PANELS = (("episode/sum_reward", "training episode return"),
+                 ("episode/landing_error_cm", "training landing error [cm]"),
+                 ("episode/success", "training success rate"), ("episode/crash", "training crash rate"))
+
+
+def member_id(i: int) -> str:
+    return f"m{i:03d}"
+
+
+def _write_atomic(path: pathlib.Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _member(ts, k: int):
+    """Member k's TrainingState, on the host."""
+    return jax.tree.map(lambda x: np.asarray(x)[k], jax.device_get(ts))
+
+
+def check_folder(sweep: SweepConfig, out: pathlib.Path) -> None:
+    """A folder holding another sweep is not reused (ConfigError)."""
+    saved = out / "sweep.json"
+    if saved.is_file() and json.loads(saved.read_text()) != json.loads(to_json(sweep)):
+        raise ConfigError(f"--out {out} holds a different sweep (sweep.json); use another --out")
+
+
+def groups(sweep: SweepConfig) -> list[list[int]]:
+    """Member indices grouped by program structure, in member order."""
+    out: dict = {}
+    for i, (_, cfg) in enumerate(members(sweep)):
+        out.setdefault(structure(cfg), []).append(i)
+    return list(out.values())
+
+
+@functools.lru_cache(maxsize=4)
+def trainer_for(structure_cfg) -> BatchedPPO:
+    """One trainer per program structure and process: its jitted programs (one per member count)
+    serve every later group of that structure, a resumed sweep's included."""
+    return BatchedPPO(structure_cfg)
+
+
+def _train_group(trainer: BatchedPPO, cfgs, dirs, bar) -> tuple:
+    """Train the members batched, logging each one's metrics.jsonl; -> (TrainingState [K], wall_s, epoch_s)."""
+    logs = [open(d / "metrics.jsonl", "w") for d in dirs]
+    t0 = time.time()
+    epoch_s = []
+    steps = [0]
+
+    def on_epoch(stage, epoch, metrics):
+        epoch_s.append(round(time.time() - t0 - sum(epoch_s), 3))
+        steps[0] += trainer.stages[stage].steps_per_epoch * trainer.steps_per_training_step
+        for k, f in enumerate(logs):
+            row = {"step": steps[0], "wall_s": round(time.time() - t0, 3), "stage": trainer.stages[stage].name,
+                   **{key: float(np.asarray(v)[k]) for key, v in metrics.items()}}
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+        bar.update(1)
+        bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
+
+    try:
+        ts = trainer.train(hyper_of(cfgs), on_epoch)
+        jax.block_until_ready(ts)
+    finally:
+        for f in logs:
+            f.close()
+    return ts, round(time.time() - t0, 2), epoch_s
+
+
+def _save(directory: pathlib.Path, state, trainer: BatchedPPO) -> int:
+    steps = env_steps(state)
+    ckpts = Checkpoints(directory)
+    try:
+        ckpts.save(steps, state, {"stage": len(trainer.stages) - 1, "stage_epoch": trainer.stages[-1].epochs,
+                                  "stage_name": trainer.stages[-1].name})
+    finally:
+        ckpts.close()
+    return steps
+
+
+def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True) -> list[dict]:
+    """Train and evaluate every unfinished member; write the tables. Returns the rows."""
+    out = pathlib.Path(out)
+    check_folder(sweep, out)
+    listed = members(sweep)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "sweep.json", to_json(sweep))
+    dirs = [out / "members" / member_id(i) for i in range(len(listed))]
+    todo = [[i for i in g if not (dirs[i] / "row.json").is_file()] for g in groups(sweep)]
+    todo = [g for g in todo if g]
+    log_path = out / "groups.json"
+    group_log = json.loads(log_path.read_text()) if log_path.is_file() else []
+    total = sum(sum(s.epochs for s in plan(listed[g[0]][1])) * (1 + (sweep.compare_sequential and len(g) > 1) * len(g))
+                for g in todo)
+    bar = tqdm(total=total, desc="sweep", unit="epoch", disable=not show_progress, dynamic_ncols=True)
+    try:
+        for g in todo:
+            cfgs = [listed[i][1] for i in g]
+            for i in g:
+                shutil.rmtree(dirs[i], ignore_errors=True)  # a member cut short starts over
+                dirs[i].mkdir(parents=True)
+                (dirs[i] / "config.json").write_text(to_json(listed[i][1]))
+                (dirs[i] / "values.json").write_text(json.dumps(listed[i][0]))
+            bar.set_description(f"sweep: {len(g)} members batched")
+            trainer = trainer_for(structure(cfgs[0]))
+            ts, wall, epoch_s = _train_group(trainer, cfgs, [dirs[i] for i in g], bar)
+            entry = {"members": [member_id(i) for i in g], "batched_wall_s": wall, "batched_epoch_s": epoch_s,
+                     "device": jax.devices()[0].device_kind, "worlds_per_member": cfgs[0].ppo.num_envs}
+            steps = [_save(dirs[i] / "checkpoints", _member(ts, k), trainer) for k, i in enumerate(g)]
+            if sweep.compare_sequential and len(g) > 1:
+                bar.set_description("sweep: the same members one by one")
+                alone = []
+                for k, i in enumerate(g):
+                    alone_dir = dirs[i] / "alone"
+                    alone_dir.mkdir()
+                    ts1, wall1, _ = _train_group(trainer, [cfgs[k]], [alone_dir], bar)
+                    _save(alone_dir / "checkpoints", _member(ts1, 0), trainer)
+                    alone.append(wall1)
+                entry.update(sequential_wall_s=round(sum(alone), 2), sequential_member_s=alone,
+                             speedup=round(sum(alone) / wall, 2))
+            group_log.append(entry)
+            _write_atomic(log_path, json.dumps(group_log, indent=2))
+            for k, i in enumerate(g):
+                bar.set_description(f"sweep: evaluating {member_id(i)}")
+                learning_curve(dirs[i], panels=MEMBER_PANELS)
+                t0 = time.time()
+                results = evaluate(run_policy(dirs[i]), str(dirs[i]), sweep.protocol, dirs[i] / "eval",
+                                   show_progress=False)
+                last = json.loads((dirs[i] / "metrics.jsonl").read_text().splitlines()[-1])
+                row = report.row(member_id(i), listed[i][0], results, last, steps[k], wall, len(g),
+                                 round(time.time() - t0, 2))
+                _write_atomic(dirs[i] / "row.json", json.dumps(row))
+    finally:
+        bar.close()
+    rows = [json.loads((d / "row.json").read_text()) for d in dirs if (d / "row.json").is_file()]
+    keys = [k for k in listed[0][0]] if listed else []
+    report.write(out, rows, keys, sweep.protocol.experiments, group_log, to_dict(sweep))
+    return rows

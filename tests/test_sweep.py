@@ -1,0 +1,171 @@
+"""Sweeps (issue D): specs and their errors, grouping by program structure, a tiny batched sweep
+on CPU whose members train as they would alone, and resume that skips finished members."""
+import dataclasses
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from morpholander_jax.cli import main
+from morpholander_jax.config import ConfigError, override, validate
+from morpholander_jax.evaluate.protocol import Protocol
+from morpholander_jax.export.from_run import run_policy
+from morpholander_jax.sweep.run import groups, run_sweep
+from morpholander_jax.sweep.spec import SweepConfig, members
+from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.config import TrainConfig
+
+TINY = override(TrainConfig(), [
+    "curriculum.hold_fraction=0", "env.task.episode_s=1.0", "ppo.num_timesteps=1600", "ppo.num_evals=3",
+    "ppo.num_envs=16", "ppo.batch_size=16", "ppo.num_minibatches=2", "ppo.unroll_length=5",
+    "ppo.policy_hidden=(16, 16)", "ppo.value_hidden=(32, 32)",
+])
+PROTOCOL = dataclasses.replace(Protocol(), experiments=("even",), trials=2, video=False, rest_s=0.2)
+
+
+def test_grid_random_and_seeds_make_members():
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.alpha=0.1,0.2,0.3"),
+                        random=("ppo.entropy_cost=loguniform(1e-4,1e-2)", "ppo.num_envs=choice(16,32)"),
+                        samples=2, seeds=2)
+    validate(sweep)
+    ms = members(sweep)
+    assert len(ms) == 2 * 3 * 2 * 2
+    assert [m[0] for m in ms] == [m[0] for m in members(sweep)]  # the same draws every time
+    lrs = {c.ppo.learning_rate for _, c in ms}
+    ents = {c.ppo.entropy_cost for _, c in ms}
+    assert lrs == {1e-4, 1e-3} and len(ents) <= 2 and all(1e-4 <= e <= 1e-2 for e in ents)
+    assert {c.seed for _, c in ms} == {0, 1}
+    assert ms[0][0] == {"ppo.learning_rate": "0.0001", "env.reward.alpha": "0.1",
+                        "ppo.entropy_cost": ms[0][0]["ppo.entropy_cost"], "ppo.num_envs": ms[0][0]["ppo.num_envs"],
+                        "seed": "0"}
+
+
+def test_members_differing_in_batched_keys_share_a_program():
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.xi=0.5,1.0",
+                                         "env.task.start_distance=1.0,1.5"), seeds=2)
+    g = groups(sweep)
+    assert len(g) == 2 and sorted(map(len, g)) == [8, 8]  # start_distance is structural
+    ms = members(sweep)
+    assert all(len({ms[i][1].env.task.start_distance for i in grp}) == 1 for grp in g)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("grid", ("ppo.lr=1,2",), "unknown config key 'ppo.lr'"),
+    ("grid", ("ppo.num_envs=16,1.5",), "ppo.num_envs: cannot read '1.5' as int"),
+    ("grid", ("ppo.num_envs=16,24",), "batch_size"),
+    ("grid", ("ppo.learning_rate",), "is not of the form key=values"),
+    ("grid", ("ppo.learning_rate=1e-4", "ppo.learning_rate=1e-3"), "keys swept twice"),
+    ("grid", ("seed=1,2",), "with `seeds`"),
+    ("random", ("ppo.learning_rate=normal(0,1)",), "must be uniform(a,b)"),
+    ("random", ("ppo.learning_rate=uniform(1,0)",), "two numbers a < b"),
+    ("seeds", 0, "seeds: must be >= 1"),
+])
+def test_bad_sweep_specs_name_the_problem(field, value, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        validate(SweepConfig(base=TINY, **{field: value}))
+
+
+def test_cli_rejects_a_bad_sweep_before_any_work(tmp_path, capsys):
+    cfg = tmp_path / "sweep_bad.py"
+    cfg.write_text("from morpholander_jax.sweep.spec import SweepConfig\nSWEEP = SweepConfig(grid=('ppo.lr=1,2',))\n")
+    out = tmp_path / "out"
+    assert main(["sweep", "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown config key 'ppo.lr'" in err
+    assert not out.exists()
+    ok = tmp_path / "sweep_ok.py"
+    ok.write_text("from morpholander_jax.sweep.spec import SweepConfig\nSWEEP = SweepConfig()\n")
+    assert main(["sweep", "--config", str(ok), "--out", str(out), "--set", "seeds=-1"]) == 2
+    assert "seeds: must be >= 1" in capsys.readouterr().err and not out.exists()
+
+
+def _policy_params(directory):
+    ck = Checkpoints(directory)
+    try:
+        state = ck.restore(ck.latest_step())
+    finally:
+        ck.close()
+    return state["params"]["policy"]["params"]
+
+
+def _leaves(tree):
+    if isinstance(tree, dict):
+        return [x for k in sorted(tree) for x in _leaves(tree[k])]
+    return [np.asarray(tree)]
+
+
+def _distance(a, b):
+    return float(np.sqrt(sum(np.sum((x - y) ** 2) for x, y in zip(_leaves(a), _leaves(b)))))
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.alpha=0.2,0.5"), seeds=1,
+                        protocol=PROTOCOL, compare_sequential=True)
+    out = tmp_path_factory.mktemp("sweep")
+    rows = run_sweep(sweep, out, show_progress=False)
+    return sweep, out, rows
+
+
+@pytest.mark.timeout(1500)
+def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
+    sweep, out, rows = swept
+    assert [r["member"] for r in rows] == ["m000", "m001", "m002", "m003"]
+    assert all(r["group_size"] == 4 and r["env_steps"] == 1600 for r in rows)
+    assert all(r["even_success"] is not None and r["train_error_cm"] > 0 for r in rows)
+    log = json.loads((out / "groups.json").read_text())
+    assert len(log) == 1 and log[0]["members"] == ["m000", "m001", "m002", "m003"] and log[0]["speedup"] > 0
+    text = (out / "sweep.csv").read_text().splitlines()
+    assert text[0].startswith("member,ppo.learning_rate,env.reward.alpha,seed,even_shift_cm") and len(text) == 5
+    assert "| m003 | 0.001 | 0.5 | 0 |" in (out / "sweep.md").read_text()
+    assert (out / "sweep.png").stat().st_size > 0
+    for m in ("m000", "m003"):
+        assert (out / "members" / m / "eval" / "results.json").is_file()
+        assert run_policy(out / "members" / m).header["env_config"]["reward"]["alpha"] in (0.2, 0.5)
+
+
+def _first_epoch(directory):
+    row = json.loads((directory / "metrics.jsonl").read_text().splitlines()[0])
+    return np.array([row[k] for k in sorted(row) if k.startswith(("episode/", "loss/"))])
+
+
+@pytest.mark.timeout(1500)
+def test_batched_member_trains_as_it_would_alone(swept):
+    """Each member trained batched matches the same member trained alone (K=1): the first
+    epoch's episode returns, landing errors and losses agree to 1e-3 while the members differ
+    from one another by far more; after training, each member's policy is nearer its lone twin
+    than any other member. Exact equality is not expected: batching reassociates float sums in
+    MJX's solver and the matmuls, and contact dynamics amplify that over the episodes."""
+    _, out, _ = swept
+    ids = ("m000", "m001", "m002", "m003")
+    first = {m: _first_epoch(out / "members" / m) for m in ids}
+    first_alone = {m: _first_epoch(out / "members" / m / "alone") for m in ids}
+    params = {m: _policy_params(out / "members" / m / "checkpoints") for m in ids}
+    alone = {m: _policy_params(out / "members" / m / "alone" / "checkpoints") for m in ids}
+    for m in ids:
+        np.testing.assert_allclose(first[m], first_alone[m], rtol=1e-3, atol=1e-4)
+        assert min(np.max(np.abs(first[m] - first[o]) / (np.abs(first[o]) + 1e-3)) for o in ids if o != m) > 1e-2
+        gap = _distance(params[m], alone[m])
+        others = min(_distance(params[m], alone[o]) for o in ids if o != m)
+        assert gap < 0.5 * others, (m, gap, others)
+
+
+@pytest.mark.timeout(1500)
+def test_resume_skips_finished_members(swept):
+    sweep, out, rows = swept
+    keep = out / "members" / "m000" / "row.json"
+    stamp = keep.stat().st_mtime_ns
+    before = _policy_params(out / "members" / "m002" / "checkpoints")
+    os.remove(out / "members" / "m002" / "row.json")  # as if the sweep was killed before m002 finished
+    shutil.rmtree(out / "members" / "m002" / "eval")
+    again = run_sweep(sweep, out, show_progress=False)
+    assert keep.stat().st_mtime_ns == stamp
+    log = json.loads((out / "groups.json").read_text())
+    assert len(log) == 2 and log[1]["members"] == ["m002"]
+    assert [r["member"] for r in again] == ["m000", "m001", "m002", "m003"]
+    after = _policy_params(out / "members" / "m002" / "checkpoints")
+    assert _distance(before, after) < 0.5 * _distance(before, _policy_params(out / "members" / "m003" / "checkpoints"))
+    with pytest.raises(ConfigError, match="holds a different sweep"):
+        run_sweep(dataclasses.replace(sweep, seeds=2), out, show_progress=False)
