@@ -1,15 +1,31 @@
-"""Test set-up: persistent XLA compilation cache (compiles dominate CPU test time)."""
+"""Test set-up: offscreen rendering, and jax's persistent compilation cache only on request.
+
+The persistent cache is off by default: on the 2-core CPU machines this project is tested on,
+loading brax PPO's cached CPU executables segfaulted inside jax's cache reader (full-suite and
+clean-clone runs; XLA:CPU also logs that the cached code's target features, +prefer-no-gather,
+are "not supported on the host machine"). Set MORPHOLANDER_JAX_CACHE=<dir> to turn it on, for
+this process and the subprocesses tests start (`cache_env`), where it works.
+"""
 import ctypes.util
 import os
-import pathlib
 
 if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
     os.environ["MUJOCO_GL"] = "egl"  # as the CLI does: offscreen rendering without a display
 
 import jax  # noqa: E402
 
-_CACHE = pathlib.Path(os.environ.get("MORPHOLANDER_JAX_CACHE", pathlib.Path(__file__).parent.parent / ".jax_cache"))
-_CACHE.mkdir(parents=True, exist_ok=True)
-jax.config.update("jax_compilation_cache_dir", str(_CACHE))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+CACHE = os.environ.get("MORPHOLANDER_JAX_CACHE")
+if CACHE:
+    os.makedirs(CACHE, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def cache_env(**extra) -> dict:
+    """os.environ for a test's subprocess, with the persistent cache where it is on."""
+    env = dict(os.environ, **extra)
+    if CACHE:
+        env.update(JAX_COMPILATION_CACHE_DIR=CACHE, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
+                   JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    return env

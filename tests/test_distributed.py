@@ -1,7 +1,6 @@
 """Data-parallel training over several devices: up-front checks, and a two-device CPU run
 (XLA_FLAGS=--xla_force_host_platform_device_count=2) against the one-device run."""
 import json
-import os
 import pathlib
 import subprocess
 import sys
@@ -9,6 +8,7 @@ import sys
 import jax
 import numpy as np
 import pytest
+from conftest import cache_env
 
 from morpholander_jax.config import ConfigError, override, validate
 from morpholander_jax.train.checkpoint import Checkpoints
@@ -16,9 +16,7 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.logger import read_metrics
 
 ROOT = pathlib.Path(__file__).parent.parent
-CACHE = pathlib.Path(os.environ.get("MORPHOLANDER_JAX_CACHE", ROOT / ".jax_cache"))
-TWO = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu",
-           JAX_COMPILATION_CACHE_DIR=str(CACHE))
+TWO = cache_env(XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
 
 CHECK = """
 import sys
@@ -64,7 +62,7 @@ SMALL = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.u
 
 
 def _train(out, devices):
-    env = TWO if devices == 2 else dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(CACHE))
+    env = TWO if devices == 2 else cache_env(JAX_PLATFORMS="cpu")
     args = [sys.executable, "-m", "morpholander_jax", "train", "--config", "experiments/cpu.py", "--out", str(out),
             "--no-progress"] + [a for s in SMALL for a in ("--set", s)]
     done = subprocess.run(args, env=env, cwd=ROOT, capture_output=True, text=True, timeout=1500)

@@ -1,11 +1,9 @@
 """Real brax PPO runs on CPU: learning, determinism, and resume after SIGKILL.
 
-One tiny configuration serves determinism and resume so that the persistent compilation cache
-(tests/conftest.py; JAX_COMPILATION_CACHE_DIR for subprocesses) compiles it once.
+One tiny configuration serves determinism and resume (with MORPHOLANDER_JAX_CACHE set, the
+persistent compilation cache then compiles it once: tests/conftest.py).
 """
 import json
-import os
-import pathlib
 import signal
 import subprocess
 import sys
@@ -14,6 +12,7 @@ import time
 import jax
 import numpy as np
 import pytest
+from conftest import cache_env
 
 from morpholander_jax.config import override
 from morpholander_jax.train.checkpoint import Checkpoints
@@ -32,7 +31,6 @@ LEARN = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.u
          "ppo.num_updates_per_batch=8", "ppo.num_evals=3", "ppo.num_eval_envs=16", "ppo.num_timesteps=28160",
          "env.task.episode_s=2.0", "env.task.start_distance=0.6", "curriculum.hold_fraction=1",
          "ppo.learning_rate=1e-3"]
-CACHE = pathlib.Path(os.environ.get("MORPHOLANDER_JAX_CACHE", pathlib.Path(__file__).parent.parent / ".jax_cache"))
 
 
 def _final_params(run):
@@ -57,18 +55,8 @@ def test_ppo_reward_rises(tmp_path):
     assert any((tmp_path / "learn" / "tensorboard").iterdir())
 
 
-@pytest.fixture
-def no_persistent_cache():
-    """Compile in this process rather than load TINY's programs from the persistent cache: on
-    this 2-core CPU machine, loading them there (written by the SIGKILL test's subprocesses, or
-    earlier in the session) has segfaulted inside jax's cache reader in full-suite runs."""
-    jax.config.update("jax_enable_compilation_cache", False)
-    yield
-    jax.config.update("jax_enable_compilation_cache", True)
-
-
 @pytest.mark.timeout(1200)
-def test_same_seed_same_parameters(tmp_path, no_persistent_cache):
+def test_same_seed_same_parameters(tmp_path):
     cfg = override(TrainConfig(), TINY)
     train(cfg, tmp_path / "a", show_progress=False)
     train(cfg, tmp_path / "b", show_progress=False)
@@ -80,8 +68,7 @@ def test_same_seed_same_parameters(tmp_path, no_persistent_cache):
 
 
 def _cli(out, *extra):
-    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(CACHE), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
-               JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    env = cache_env()
     args = [sys.executable, "-m", "morpholander_jax", "train", "--no-progress", *extra]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
