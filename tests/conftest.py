@@ -7,12 +7,14 @@ are "not supported on the host machine"). Set MORPHOLANDER_JAX_CACHE=<dir> to tu
 this process and the subprocesses tests start (`cache_env`), where it works.
 """
 import ctypes.util
+import gc
 import os
 
 if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
     os.environ["MUJOCO_GL"] = "egl"  # as the CLI does: offscreen rendering without a display
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 CACHE = os.environ.get("MORPHOLANDER_JAX_CACHE")
 if CACHE:
@@ -29,3 +31,17 @@ def cache_env(**extra) -> dict:
         env.update(JAX_COMPILATION_CACHE_DIR=CACHE, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
                    JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
     return env
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop every compiled program when a test module ends. A full suite otherwise keeps every
+    module's XLA executables alive (jit caches, the eval rollout and sweep trainer caches) and
+    XLA:CPU segfaulted compiling a later test (a clean-clone run, 2 cores, 24 GiB)."""
+    yield
+    from morpholander_jax.evaluate.rollout import _rollout
+    from morpholander_jax.sweep.run import trainer_for
+    _rollout.cache_clear()
+    trainer_for.cache_clear()
+    jax.clear_caches()
+    gc.collect()
