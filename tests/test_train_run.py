@@ -55,11 +55,18 @@ def test_ppo_reward_rises(tmp_path):
     assert any((tmp_path / "learn" / "tensorboard").iterdir())
 
 
-@pytest.mark.timeout(1200)
+@pytest.mark.timeout(1500)
 def test_same_seed_same_parameters(tmp_path):
+    """Two runs of one config and seed give identical parameters. Each runs in its own process:
+    brax's compiled programs stay mapped in the process that made them, and a full suite that
+    trained three times in one process segfaulted in XLA:CPU (memory maps past the kernel's
+    65530 limit)."""
+    sets = [a for item in TINY for a in ("--set", item)]
+    for name in ("a", "b"):
+        proc = _cli(tmp_path / name, "--config", "experiments/cpu.py", "--out", str(tmp_path / name), *sets)
+        log, _ = proc.communicate(timeout=1200)
+        assert proc.returncode == 0, log[-3000:]
     cfg = override(TrainConfig(), TINY)
-    train(cfg, tmp_path / "a", show_progress=False)
-    train(cfg, tmp_path / "b", show_progress=False)
     step_a, a = _final_params(tmp_path / "a")
     step_b, b = _final_params(tmp_path / "b")
     assert step_a == step_b == sum(s.env_steps(cfg) for s in plan(cfg))
