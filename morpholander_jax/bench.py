@@ -36,11 +36,17 @@ def _hover_starts(team: Team, worlds: int) -> jax.Array:
     return jnp.broadcast_to(base, (worlds,) + base.shape)
 
 
-def bench_mjx(team: Team, worlds: int, steps: int, repeats: int = 2, seed: int = 0) -> BenchResult:
+def hover_worlds(team: Team, worlds: int, seed: int = 0):
+    """(heights [W, nrow, ncol], models batched by terrain, their vmap axes, TeamState [W]) with the
+    followers hovering over `worlds` random terrains."""
     heights = jax.vmap(team.terrain_heights)(jax.random.split(jax.random.PRNGKey(seed), worlds))
     models, axes = team.with_terrains(team.mjx_model, heights)
     init = jax.jit(jax.vmap(lambda m, h, p: team.init(m, h, p, hover=jnp.array(True)), in_axes=(axes, 0, 0)))
-    state = jax.block_until_ready(init(models, heights, _hover_starts(team, worlds)))
+    return heights, models, axes, jax.block_until_ready(init(models, heights, _hover_starts(team, worlds)))
+
+
+def bench_mjx(team: Team, worlds: int, steps: int, repeats: int = 2, seed: int = 0) -> BenchResult:
+    _, models, axes, state = hover_worlds(team, worlds, seed)
     sp = jnp.zeros((steps, team.index.n_followers, 3))
     run = jax.jit(jax.vmap(lambda m, s: team.rollout(m, s, sp)[0], in_axes=(axes, 0)))
     t0 = time.perf_counter()

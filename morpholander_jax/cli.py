@@ -67,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--worlds", type=_world_counts, default=[1, 16, 64, 256], help="comma-separated world counts")
     b.add_argument("--steps", type=_positive(int), default=500, help="physics ticks per timed rollout")
     b.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/bench"))
+    b.add_argument("--profile", action="store_true",
+                   help="also where a tick's time goes: bare mjx.step, without contacts, without constraints, 1 solver iteration")
     b.add_argument("--env", action="store_true", help="also the landing env's steps/s (randomized worlds, random actions)")
     b.add_argument("--train", action="store_true",
                    help="also brax PPO's sustained env steps/s and training compile time (experiments/gpu.py's task)")
@@ -241,6 +243,14 @@ def main(argv: list[str] | None = None) -> int:
         from morpholander_jax.bench import format_report, run_bench
         report = run_bench(args.worlds, args.steps, cfg, args.out)
         print(format_report(report))
+        if args.profile:
+            from morpholander_jax.profile_step import format_profile, profile
+            from morpholander_jax.system import Team
+            team = Team(cfg)
+            rows = [r for w in args.worlds for r in profile(team, w, args.steps)]
+            print(format_profile(rows))
+            report["profile"] = [dataclasses.asdict(r) for r in rows]
+            (args.out / "bench.json").write_text(json.dumps(report, indent=2))
         if args.env or args.train:
             from morpholander_jax.experiments import load_experiment
             from morpholander_jax.perf import format_perf, run_perf

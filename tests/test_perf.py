@@ -22,3 +22,19 @@ def test_format_perf_tables():
               "train": [{"worlds": 64, "compile_s": 40.0, "train_sps": 2e5, "epoch_s": 1.25, "peak_memory_gib": 2.5}]}
     text = format_perf(report)
     assert "| 64 | 3.0 | 1.5e+04 | 1.5e+05 | - |" in text and "| 64 | 40.0 | 2e+05 | 1.25 | 2.5 |" in text
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_profile_variants_change_what_they_name():
+    from morpholander_jax.profile_step import format_profile, profile
+    from morpholander_jax.system import SystemConfig, Team
+
+    rows = profile(Team(SystemConfig()), worlds=2, steps=3, repeats=1)
+    by = {r.name: r for r in rows}
+    assert list(by) == ["team", "mjx.step", "no contacts", "no constraints", "solver 1/1"]
+    assert by["team"].ncon == by["mjx.step"].ncon == by["solver 1/1"].ncon == 72  # 12 hfield pairs x 4 + 24 x 1
+    assert by["no contacts"].ncon == 0 and by["no constraints"].nefc == 0
+    assert by["team"].nefc == by["mjx.step"].nefc > by["no contacts"].nefc
+    assert all(r.steps_per_s > 0 and r.worlds == 2 for r in rows)
+    assert "| 2 | no contacts | 0 |" in format_profile(rows)
