@@ -35,6 +35,15 @@ def test_validate_names_nested_key():
         validate(override(SystemConfig(), ["physics_hz=600"]))
     with pytest.raises(ConfigError, match=r"^n_followers"):
         validate(override(SystemConfig(), ["n_followers=0"]))
+    with pytest.raises(ConfigError, match=r"^cone: must be one of \['elliptic', 'pyramidal'\], got 'round'"):
+        validate(override(SystemConfig(), ["cone=round"]))
+
+
+def test_cone_reaches_the_model():
+    from morpholander_jax.system import Team
+    import mujoco
+    assert Team(SystemConfig()).mj_model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert Team(override(SystemConfig(), ["cone=elliptic"])).mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
 
 
 @pytest.mark.parametrize("args, message", [

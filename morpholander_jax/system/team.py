@@ -17,6 +17,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from flax import struct
 from mujoco import mjx
@@ -31,6 +32,7 @@ from morpholander_jax.sim.aero import AeroConfig, AeroState
 from morpholander_jax.sim.terrain import TerrainConfig
 
 GRAVITY = 9.81
+CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +41,7 @@ class SystemConfig:
     physics_hz: int = 500
     solver_iterations: int = 4
     ls_iterations: int = 8
+    cone: str = "pyramidal"  # friction cone: "pyramidal" (4 rows a contact) or "elliptic" (3)
     cascade: CascadeConfig = CascadeConfig()
     levelling: LevellingConfig = LevellingConfig()
     terrain: TerrainConfig = TerrainConfig()
@@ -49,6 +52,7 @@ class SystemConfig:
         require(self.physics_hz > 0, "physics_hz", f"must be > 0, got {self.physics_hz}")
         require(self.solver_iterations >= 1, "solver_iterations", "must be >= 1")
         require(self.ls_iterations >= 1, "ls_iterations", "must be >= 1")
+        require(self.cone in CONES, "cone", f"must be one of {sorted(CONES)}, got {self.cone!r}")
         try:
             self.levelling.sample_ticks(self.physics_hz)
         except ConfigError as exc:
@@ -92,6 +96,7 @@ class Team:
         mj.opt.timestep = 1.0 / cfg.physics_hz
         mj.opt.iterations = cfg.solver_iterations
         mj.opt.ls_iterations = cfg.ls_iterations
+        mj.opt.cone = CONES[cfg.cone]
         self.mj_model = mj
         self.index = ix = scene.SceneIndex.from_model(mj)
         self.legs = LegGeometry.from_model(mj, ix)
