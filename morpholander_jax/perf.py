@@ -7,7 +7,10 @@ and device memory; the physics-only benchmark is `bench.py`.
 - train: `ppo.train` on experiments/gpu.py's task with num_envs = W (batch_size = W / 8, 32
   minibatches, so each training step takes 4 W samples, as gpu.py does at 4096 worlds), for
   two epochs of `train_steps` training steps each. Brax times each epoch; the second one is the
-  sustained rate (`training/sps`), and compile time is the first epoch's time minus the second's.
+  sustained rate (`training/sps`). Compile time is what jax reports for tracing, lowering and
+  compiling (its `/jax/core/compile/*` duration events) while the first epoch runs: the first
+  epoch's time minus the second's is no measure, as epochs differ in solver iterations (the
+  Newton loop exits on convergence) by more than a CPU compile takes.
 """
 from __future__ import annotations
 
@@ -22,6 +25,9 @@ from morpholander_jax.envs.config import EnvConfig
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.run import ppo, ppo_kwargs
+
+
+COMPILE_EVENTS = "/jax/core/compile/"  # jaxpr trace, MLIR lowering, backend compile
 
 
 def _memory() -> float | None:
@@ -71,23 +77,34 @@ def bench_train(base: TrainConfig, worlds: int, train_steps: int = 5) -> dict:
     cfg = train_config(worlds, train_steps, base)
     env = LandingEnv(cfg.env)
     p = cfg.ppo
-    marks = []
+    marks, compiles = [], []
 
     def progress(step, metrics):
         marks.append((time.perf_counter(), dict(metrics)))
 
+    def on_duration(event, duration, **_):
+        if event.startswith(COMPILE_EVENTS):
+            compiles.append((time.perf_counter(), duration))
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
     t0 = time.perf_counter()
-    ppo.train(env, num_timesteps=p.num_timesteps, num_evals=3, seed=cfg.seed, progress_fn=progress,
-              **ppo_kwargs(cfg, env))
+    try:
+        ppo.train(env, num_timesteps=p.num_timesteps, num_evals=3, seed=cfg.seed, progress_fn=progress,
+                  **ppo_kwargs(cfg, env))
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_duration)
     total_s = time.perf_counter() - t0
-    epochs = [m for _, m in marks if "training/sps" in m]
-    if len(epochs) < 2:
+    epochs = [(t, m) for t, m in marks if "training/sps" in m]
+    if len(epochs) < 2 or len(marks) < 3:
         raise RuntimeError("brax reported fewer than two training epochs")
     steps_per_epoch = p.num_timesteps // 2
-    first_s = steps_per_epoch / epochs[0]["training/sps"]
-    second_s = steps_per_epoch / epochs[1]["training/sps"]
-    return {"worlds": worlds, "env_steps": p.num_timesteps, "train_sps": float(epochs[1]["training/sps"]),
-            "compile_s": first_s - second_s, "epoch_s": second_s, "total_s": total_s, "peak_memory_gib": _memory(),
+    second_s = steps_per_epoch / epochs[1][1]["training/sps"]
+    # the first epoch starts after the step-0 evaluation is reported and ends before its own
+    # evaluation, which brax runs before reporting the epoch
+    start, end = marks[0][0], epochs[0][0]
+    first_compile = sum(d for t, d in compiles if start <= t <= end)
+    return {"worlds": worlds, "env_steps": p.num_timesteps, "train_sps": float(epochs[1][1]["training/sps"]),
+            "compile_s": first_compile, "epoch_s": second_s, "total_s": total_s, "peak_memory_gib": _memory(),
             "batch_size": p.batch_size, "num_minibatches": p.num_minibatches}
 
 
