@@ -19,7 +19,7 @@ TRIALS ?= 16
 EXPERIMENT ?= all
 EVAL_SET ?=
 
-.PHONY: install test test-all bench demo train resume export eval sweep clean
+.PHONY: install test test-all bench bench-gpu demo train resume export eval sweep clean
 
 install: $(STAMP)
 
@@ -37,6 +37,12 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m morpholander_jax bench --worlds $(WORLDS) $(BENCH_FLAGS)
+
+# docs/performance.md's GPU tables: physics, env and PPO steps/s against world count, then the profile.
+bench-gpu: $(STAMP)
+	$(PY) -m morpholander_jax bench --worlds 1024,4096,16384 --env --train --out runs/bench_gpu
+	$(PY) -m morpholander_jax bench --worlds 16384,65536 --out runs/bench_gpu_worlds
+	$(PY) -m morpholander_jax bench --worlds 16384 --profile --out runs/bench_gpu_profile
 
 demo: $(STAMP)
 	$(PY) -m morpholander_jax demo --out runs/demo
