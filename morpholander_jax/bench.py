@@ -45,18 +45,24 @@ def hover_worlds(team: Team, worlds: int, seed: int = 0):
     return heights, models, axes, jax.block_until_ready(init(models, heights, _hover_starts(team, worlds)))
 
 
+def timed(fn, *args, repeats: int) -> tuple[float, float, object]:
+    """(compile s, best run s of `repeats`, output) of the jitted `fn` on `args`."""
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best, out
+
+
 def bench_mjx(team: Team, worlds: int, steps: int, repeats: int = 2, seed: int = 0) -> BenchResult:
     _, models, axes, state = hover_worlds(team, worlds, seed)
     sp = jnp.zeros((steps, team.index.n_followers, 3))
     run = jax.jit(jax.vmap(lambda m, s: team.rollout(m, s, sp)[0], in_axes=(axes, 0)))
-    t0 = time.perf_counter()
-    compiled = run.lower(models, state).compile()
-    compile_s = time.perf_counter() - t0
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        state = jax.block_until_ready(compiled(models, state))
-        best = min(best, time.perf_counter() - t0)
+    compile_s, best, state = timed(run, models, state, repeats=repeats)
     if not bool(jnp.all(jnp.isfinite(state.data.qpos))):
         raise RuntimeError(f"non-finite state in the {worlds}-world benchmark")
     return BenchResult(worlds, steps, compile_s, best, worlds * steps / best)

@@ -250,7 +250,6 @@ def main(argv: list[str] | None = None) -> int:
             rows = [r for w in args.worlds for r in profile(team, w, args.steps)]
             print(format_profile(rows))
             report["profile"] = [dataclasses.asdict(r) for r in rows]
-            (args.out / "bench.json").write_text(json.dumps(report, indent=2))
         if args.env or args.train:
             from morpholander_jax.experiments import load_experiment
             from morpholander_jax.perf import format_perf, run_perf
@@ -259,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             perf = run_perf(args.worlds, base, args.steps // 10 or 1, args.train_steps, args.env, args.train)
             print(format_perf(perf))
             report["perf"] = perf
+        if args.profile or args.env or args.train:
             (args.out / "bench.json").write_text(json.dumps(report, indent=2))
         print(f"wrote {args.out / 'bench.json'}")
     elif args.command == "demo":

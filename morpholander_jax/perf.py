@@ -98,12 +98,13 @@ def bench_train(base: TrainConfig, worlds: int, train_steps: int = 5) -> dict:
     if len(epochs) < 2 or len(marks) < 3:
         raise RuntimeError("brax reported fewer than two training epochs")
     steps_per_epoch = p.num_timesteps // 2
-    second_s = steps_per_epoch / epochs[1][1]["training/sps"]
+    train_sps = float(epochs[1][1]["training/sps"])
+    second_s = steps_per_epoch / train_sps
     # the first epoch starts after the step-0 evaluation is reported and ends before its own
     # evaluation, which brax runs before reporting the epoch
     start, end = marks[0][0], epochs[0][0]
     first_compile = sum(d for t, d in compiles if start <= t <= end)
-    return {"worlds": worlds, "env_steps": p.num_timesteps, "train_sps": float(epochs[1][1]["training/sps"]),
+    return {"worlds": worlds, "env_steps": p.num_timesteps, "train_sps": train_sps,
             "compile_s": first_compile, "epoch_s": second_s, "total_s": total_s, "peak_memory_gib": _memory(),
             "batch_size": p.batch_size, "num_minibatches": p.num_minibatches}
 

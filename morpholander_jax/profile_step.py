@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import time
 
 import jax
 import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from morpholander_jax.bench import hover_worlds
+from morpholander_jax.bench import hover_worlds, timed
 from morpholander_jax.system import Team
 
 
@@ -48,23 +47,11 @@ def _variant(mj: mujoco.MjModel, name: str) -> mujoco.MjModel:
     return out
 
 
-def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
-    t0 = time.perf_counter()
-    compiled = fn.lower(*args).compile()
-    compile_s = time.perf_counter() - t0
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(*args))
-        best = min(best, time.perf_counter() - t0)
-    return compile_s, best, out
-
-
 def profile(team: Team, worlds: int, steps: int, repeats: int = 2, seed: int = 0) -> list[ProfileRow]:
     heights, models, axes, state = hover_worlds(team, worlds, seed)
     sp = jnp.zeros((steps, team.index.n_followers, 3))
     team_run = jax.jit(jax.vmap(lambda m, s: team.rollout(m, s, sp)[0], in_axes=(axes, 0)))
-    c, r, _ = _time(team_run, models, state, repeats=repeats)
+    c, r, _ = timed(team_run, models, state, repeats=repeats)
     ncon, nefc = int(state.data._impl.contact.dist.shape[-1]), int(state.data._impl.efc_J.shape[-2])
     rows = [ProfileRow("team", worlds, steps, c, r, worlds * steps / r, ncon, nefc)]
 
@@ -73,12 +60,13 @@ def profile(team: Team, worlds: int, steps: int, repeats: int = 2, seed: int = 0
 
     for name in ("mjx.step", "no contacts", "no constraints", "solver 1/1"):
         mj = _variant(team.mj_model, name)
-        vm, vaxes = team.with_terrains(mjx.put_model(mj), heights)
-        d0 = mjx.make_data(mjx.put_model(mj))  # a variant has its own contact and constraint arrays
+        model = mjx.put_model(mj)
+        vm, vaxes = team.with_terrains(model, heights)
+        d0 = mjx.make_data(model)  # a variant has its own contact and constraint arrays
         data = jax.vmap(lambda q, v, a, u: d0.replace(qpos=q, qvel=v, act=a, ctrl=u))(
             state.data.qpos, state.data.qvel, state.data.act, state.data.ctrl)
         run = jax.jit(jax.vmap(bare, in_axes=(vaxes, 0)))
-        c, r, out = _time(run, vm, data, repeats=repeats)
+        c, r, out = timed(run, vm, data, repeats=repeats)
         if not bool(jnp.all(jnp.isfinite(out.qpos))):
             raise RuntimeError(f"non-finite state in the '{name}' profile at {worlds} worlds")
         rows.append(ProfileRow(name, worlds, steps, c, r, worlds * steps / r,
