@@ -6,11 +6,12 @@ and device memory; the physics-only benchmark is `bench.py`.
   physics steps/s = that * substeps.
 - train: `ppo.train` on experiments/gpu.py's task with num_envs = W (batch_size = W / 8, 32
   minibatches, so each training step takes 4 W samples, as gpu.py does at 4096 worlds), for
-  two epochs of `train_steps` training steps each. Brax times each epoch; the second one is the
-  sustained rate (`training/sps`). Compile time is what jax reports for tracing, lowering and
-  compiling (its `/jax/core/compile/*` duration events) while the first epoch runs: the first
-  epoch's time minus the second's is no measure, as epochs differ in solver iterations (the
-  Newton loop exits on convergence) by more than a CPU compile takes.
+  two epochs of `train_steps` training steps each, with `StateHook` installed as `train` has it
+  (without it brax compiles its epoch and its evaluation twice). Brax times each epoch; the
+  second one is the sustained rate (`training/sps`). Compile time is what jax reports for
+  tracing, lowering and compiling (its `/jax/core/compile/*` duration events) while the first
+  epoch runs: the first epoch's time minus the second's would also count the epochs' different
+  solver iterations (the Newton loop exits on convergence).
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from morpholander_jax.envs.config import EnvConfig
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.run import ppo, ppo_kwargs
+from morpholander_jax.train.state_hook import StateHook
 
 
 COMPILE_EVENTS = "/jax/core/compile/"  # jaxpr trace, MLIR lowering, backend compile
@@ -89,8 +91,9 @@ def bench_train(base: TrainConfig, worlds: int, train_steps: int = 5) -> dict:
     jax.monitoring.register_event_duration_secs_listener(on_duration)
     t0 = time.perf_counter()
     try:
-        ppo.train(env, num_timesteps=p.num_timesteps, num_evals=3, seed=cfg.seed, progress_fn=progress,
-                  **ppo_kwargs(cfg, env))
+        with StateHook().installed():
+            ppo.train(env, num_timesteps=p.num_timesteps, num_evals=3, seed=cfg.seed, progress_fn=progress,
+                      **ppo_kwargs(cfg, env))
     finally:
         jax.monitoring.unregister_event_duration_listener(on_duration)
     total_s = time.perf_counter() - t0

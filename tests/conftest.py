@@ -45,3 +45,12 @@ def _release_compiled_programs():
     trainer_for.cache_clear()
     jax.clear_caches()
     gc.collect()
+
+
+# The longest modules first, so that two xdist workers (pyproject's addopts) finish together.
+_FIRST = ("test_train_run.py", "test_sweep.py", "test_aero.py", "test_env.py", "test_team.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(_FIRST)))

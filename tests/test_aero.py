@@ -102,29 +102,38 @@ def _hover_rollout(cfg: SystemConfig, start, ticks=750, vel_sp=None):
     return team, final, rec
 
 
+def _rollout_program(cfg: SystemConfig, start, ticks=5) -> str:
+    """The jaxpr of `ticks` ticks of the team's rollout: equal programs give equal numbers."""
+    team = Team(cfg)
+    m = team.mjx_model
+    st = team.init(m, jnp.zeros(team.hfield_shape), jnp.asarray(start), hover=jnp.array(True))
+    return str(jax.make_jaxpr(lambda s: team.rollout(m, s, jnp.zeros((ticks, team.index.n_followers, 3)))[0])(st))
+
+
 @pytest.fixture(scope="module")
 def hovers():
     """Two followers starting to hover 6 cm above flat ground and 1 m apart, 1.5 s, with
-    ground effect and without; and an aero config whose scales are all 0."""
+    ground effect and without."""
     start = [[0.6, 0.5, 0.06], [0.6, -0.5, 0.06]]
-    off = _hover_rollout(SystemConfig(), start)
-    zero = _hover_rollout(SystemConfig(aero=AeroConfig(gust_tau=5.0, ground_coeff=3.0)), start)
-    ge = _hover_rollout(SystemConfig(aero=AeroConfig(ground_effect=1.0)), start)
-    return off, zero, ge
+    return _hover_rollout(SystemConfig(), start), _hover_rollout(SystemConfig(aero=AeroConfig(ground_effect=1.0)), start)
 
 
 @pytest.mark.timeout(900)
 def test_off_is_exactly_issue_a(hovers):
-    (team_off, final_off, rec_off), (team_zero, final_zero, rec_zero), _ = hovers
-    assert team_zero._external is None
-    assert np.array_equal(np.asarray(final_off.data.qpos), np.asarray(final_zero.data.qpos))
-    assert np.array_equal(np.asarray(rec_off[0]), np.asarray(rec_zero[0]))
+    """Aero parameters with every scale 0 add nothing: no external-force hook and the very
+    program (jaxpr) of issue A's dynamics; and the default hover applies no external force."""
+    (_, _, rec_off), _ = hovers
+    zero = SystemConfig(aero=AeroConfig(gust_tau=5.0, ground_coeff=3.0))
+    assert Team(zero)._external is None
+    start = [[0.6, 0.5, 0.06], [0.6, -0.5, 0.06]]
+    assert _rollout_program(zero, start) == _rollout_program(SystemConfig(), start)
+    assert _rollout_program(SystemConfig(aero=AeroConfig(ground_effect=1.0)), start) != _rollout_program(SystemConfig(), start)
     assert not np.any(np.asarray(rec_off[3]))
 
 
 @pytest.mark.timeout(900)
 def test_hover_thrust_drops_near_ground_as_predicted(hovers):
-    (team, _, rec_off), _, (_, _, rec_ge) = hovers
+    (team, _, rec_off), (_, _, rec_ge) = hovers
     mass = np.asarray(team.mjx_model.body_mass[team.index.follower_body])
     weight = mass * GRAVITY
     tail = slice(-100, None)  # the last 0.2 s, settled

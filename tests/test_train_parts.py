@@ -27,9 +27,11 @@ def test_device_put_replicated_matches_jax():
         ref = jax.device_put_replicated(tree, jax.local_devices())
         for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(ref)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    # works under pmap like the original
+    # works under pmap like the original, and is laid out as brax's pmap returns its outputs
     out = jax.pmap(lambda t: t["a"].sum())(ours)
     np.testing.assert_allclose(np.asarray(out), 15.0)
+    same = jax.pmap(lambda t: t, axis_name=compat.AXIS)(ours)
+    assert all(x.sharding == y.sharding for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(same)))
 
 
 def test_install_only_where_missing():

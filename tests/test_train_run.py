@@ -1,7 +1,7 @@
 """Real brax PPO runs on CPU: learning, determinism, and resume after SIGKILL.
 
-One tiny configuration serves determinism and resume (with MORPHOLANDER_JAX_CACHE set, the
-persistent compilation cache then compiles it once: tests/conftest.py).
+One tiny configuration serves determinism and resume, in one test (with MORPHOLANDER_JAX_CACHE
+set, the persistent compilation cache then compiles it once: tests/conftest.py).
 """
 import json
 import signal
@@ -17,7 +17,7 @@ from conftest import cache_env
 from morpholander_jax.config import override
 from morpholander_jax.train.checkpoint import Checkpoints
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.logger import read_metrics
+from morpholander_jax.train.logger import RunLogger, read_metrics
 from morpholander_jax.train.run import plan, train
 
 TINY = ["ppo.num_envs=8", "ppo.batch_size=8", "ppo.num_minibatches=2", "ppo.unroll_length=10",
@@ -33,17 +33,26 @@ LEARN = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.u
          "ppo.learning_rate=1e-3"]
 
 
-def _final_params(run):
-    ck = Checkpoints(run / "checkpoints")
-    step = ck.latest_step()
-    state = ck.restore(step)
-    ck.close()
-    return step, state
-
-
 @pytest.mark.timeout(1200)
-def test_ppo_reward_rises(tmp_path):
-    summary = train(override(TrainConfig(), LEARN), tmp_path / "learn", show_progress=False)
+def test_ppo_reward_rises(tmp_path, monkeypatch):
+    """Learning, and no recompiles: one compile of the training epoch and of the evaluation
+    rollout (brax compiled each twice before train/state_hook.py gave their inputs one layout)."""
+    logged, compiles = [], []
+    log = RunLogger.log
+    monkeypatch.setattr(RunLogger, "log", lambda self, *a, **k: logged.append(time.perf_counter()) or log(self, *a, **k))
+
+    def on_duration(event, duration, fun_name="", **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append((time.perf_counter(), fun_name, duration))
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
+    try:
+        summary = train(override(TrainConfig(), LEARN), tmp_path / "learn", show_progress=False)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_duration)
+    assert len(logged) == 3  # step 0, then two epochs
+    assert max((d for t, _, d in compiles if t > logged[1]), default=0.0) < 5.0, compiles  # epoch two compiles nothing
+    assert sum("generate_eval_unroll" in name for _, name, _ in compiles) == 1, compiles
     rows = [r for r in read_metrics(tmp_path / "learn" / "metrics.jsonl") if "eval/episode_reward" in r]
     first, last = rows[0]["eval/episode_reward"], rows[-1]["eval/episode_reward"]
     assert last > first + 0.1 * abs(first), (first, last)
@@ -55,35 +64,23 @@ def test_ppo_reward_rises(tmp_path):
     assert any((tmp_path / "learn" / "tensorboard").iterdir())
 
 
-@pytest.mark.timeout(1500)
-def test_same_seed_same_parameters(tmp_path):
-    """Two runs of one config and seed give identical parameters. Each runs in its own process:
-    brax's compiled programs stay mapped in the process that made them, and a full suite that
-    trained three times in one process segfaulted in XLA:CPU (memory maps past the kernel's
-    65530 limit)."""
-    sets = [a for item in TINY for a in ("--set", item)]
-    for name in ("a", "b"):
-        proc = _cli(tmp_path / name, "--config", "experiments/cpu.py", "--out", str(tmp_path / name), *sets)
-        log, _ = proc.communicate(timeout=1200)
-        assert proc.returncode == 0, log[-3000:]
-    cfg = override(TrainConfig(), TINY)
-    step_a, a = _final_params(tmp_path / "a")
-    step_b, b = _final_params(tmp_path / "b")
-    assert step_a == step_b == sum(s.env_steps(cfg) for s in plan(cfg))
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
-        np.testing.assert_array_equal(x, y)
-
-
 def _cli(out, *extra):
     env = cache_env()
     args = [sys.executable, "-m", "morpholander_jax", "train", "--no-progress", *extra]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-@pytest.mark.timeout(1500)
-def test_resume_after_sigkill(tmp_path):
-    out = tmp_path / "run"
+@pytest.mark.timeout(1800)
+def test_same_seed_same_parameters_and_resume_after_sigkill(tmp_path):
+    """Two processes train one config and seed at once (the machine's two cores): run `a` to the
+    end, run `b` until its first checkpoint, then SIGKILL and `--resume`. Determinism: both wrote
+    the same parameters, normaliser and optimizer state at that step. Resume: `b` continues from
+    its checkpoint to the end, and every checkpoint restores. (brax's compiled programs stay
+    mapped in the process that made them, and a suite that trained three times in one process
+    segfaulted in XLA:CPU, so each run has its own process.)"""
     sets = [a for item in TINY for a in ("--set", item)]
+    a_out, out = tmp_path / "a", tmp_path / "b"
+    run_a = _cli(a_out, "--config", "experiments/cpu.py", "--out", str(a_out), *sets)
     proc = _cli(out, "--config", "experiments/cpu.py", "--out", str(out), *sets)
     ckdir = out / "checkpoints"
     deadline = time.time() + 1200
@@ -100,10 +97,18 @@ def test_resume_after_sigkill(tmp_path):
     resumed = _cli(out, "--resume", str(out))
     log, _ = resumed.communicate(timeout=1200)
     assert resumed.returncode == 0, log
+    log_a, _ = run_a.communicate(timeout=1200)
+    assert run_a.returncode == 0, log_a[-3000:]
+
     cfg = override(TrainConfig(), TINY)
+    total = sum(s.env_steps(cfg) for s in plan(cfg))
+    ck_a = Checkpoints(a_out / "checkpoints")
+    assert ck_a.latest_step() == total
+    for x, y in zip(jax.tree.leaves(ck_a.restore(first[0])), jax.tree.leaves(Checkpoints(ckdir).restore(first[0]))):
+        np.testing.assert_array_equal(x, y)
+
     ck = Checkpoints(ckdir)
     steps = ck.steps()
-    total = sum(s.env_steps(cfg) for s in plan(cfg))
     assert steps[-1] == total and steps[0] >= first[0] and len(steps) >= 2
     for s in steps:  # every checkpoint restores, with a consistent position in the plan
         state, meta = ck.restore(s), ck.meta(s)
@@ -116,3 +121,6 @@ def test_resume_after_sigkill(tmp_path):
     assert counts and max(counts) == total // p.env_steps_per_training_step * p.num_updates_per_batch * p.num_minibatches
     rows = read_metrics(out / "metrics.jsonl")
     assert rows[-1]["step"] == total and json.loads((out / "final.json").read_text())["env_steps"] == total
+    # only the run's first row is brax's step-0 evaluation: the resumed process's one (of fresh
+    # parameters, not the restored ones) is not logged
+    assert "training/sps" not in rows[0] and all("training/sps" in r for r in rows[1:])

@@ -21,6 +21,7 @@ import pathlib
 import time
 
 import jax
+import numpy as np
 
 from morpholander_jax.config import to_json
 from morpholander_jax.envs import LandingEnv
@@ -106,6 +107,9 @@ def ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
         discounting=p.discounting, gae_lambda=p.gae_lambda, clipping_epsilon=p.clipping_epsilon,
         reward_scaling=p.reward_scaling, max_grad_norm=p.max_grad_norm,
         normalize_observations=p.normalize_observations, deterministic_eval=p.deterministic_eval,
+        # brax's default (the Python float 0.0) is weak-typed until the first epoch strips it, so
+        # the step-0 evaluation compiled its rollout once more than the later ones
+        normalize_observations_std_eps=np.float32(0.0),
         max_devices_per_host=p.max_devices_per_host or None,
         network_factory=make_team_networks(env.n_followers, p.policy_hidden, p.value_hidden),
         randomization_fn=randomization_fn(env), wrap_env_fn=wrap_for_training,
@@ -155,6 +159,8 @@ def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progre
 
             def progress(step, metrics, _name=stage.name):
                 nonlocal last
+                if hook.restore is not None:
+                    return  # brax's step-0 evaluation of its fresh parameters, not of the state to restore
                 if hook.latest is not None:  # brax reports 0 at a stage's start; the state knows the run's step
                     step = env_steps(hook.latest_host())
                 last = logger.log(step, metrics, stage=_name)
