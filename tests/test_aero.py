@@ -88,10 +88,18 @@ def test_wind_without_drag_is_a_config_error():
         validate(SystemConfig(aero=AeroConfig(wind_speed=1.0)))
 
 
-def _hover_rollout(cfg: SystemConfig, start, ticks=750, vel_sp=None):
+START = [[0.6, 0.5, 0.06], [0.6, -0.5, 0.06]]  # two followers 6 cm above flat ground, 1 m apart
+
+
+def _hovering(cfg: SystemConfig, start):
+    """(team, its model, a state whose followers hover at `start` over flat ground)."""
     team = Team(cfg)
     m = team.mjx_model
-    st = team.init(m, jnp.zeros(team.hfield_shape), jnp.asarray(start), hover=jnp.array(True))
+    return team, m, team.init(m, jnp.zeros(team.hfield_shape), jnp.asarray(start), hover=jnp.array(True))
+
+
+def _hover_rollout(cfg: SystemConfig, start, ticks=750, vel_sp=None):
+    team, m, st = _hovering(cfg, start)
     sp = jnp.zeros((ticks, team.index.n_followers, 3)) if vel_sp is None else vel_sp
 
     def record(s):
@@ -102,20 +110,16 @@ def _hover_rollout(cfg: SystemConfig, start, ticks=750, vel_sp=None):
     return team, final, rec
 
 
-def _rollout_program(cfg: SystemConfig, start, ticks=5) -> str:
-    """The jaxpr of `ticks` ticks of the team's rollout: equal programs give equal numbers."""
-    team = Team(cfg)
-    m = team.mjx_model
-    st = team.init(m, jnp.zeros(team.hfield_shape), jnp.asarray(start), hover=jnp.array(True))
+def _rollout_program(cfg: SystemConfig, ticks=5) -> str:
+    """The jaxpr of `ticks` ticks of the team's rollout from START: equal programs give equal numbers."""
+    team, m, st = _hovering(cfg, START)
     return str(jax.make_jaxpr(lambda s: team.rollout(m, s, jnp.zeros((ticks, team.index.n_followers, 3)))[0])(st))
 
 
 @pytest.fixture(scope="module")
 def hovers():
-    """Two followers starting to hover 6 cm above flat ground and 1 m apart, 1.5 s, with
-    ground effect and without."""
-    start = [[0.6, 0.5, 0.06], [0.6, -0.5, 0.06]]
-    return _hover_rollout(SystemConfig(), start), _hover_rollout(SystemConfig(aero=AeroConfig(ground_effect=1.0)), start)
+    """Two followers starting to hover at START, 1.5 s, with ground effect and without."""
+    return _hover_rollout(SystemConfig(), START), _hover_rollout(SystemConfig(aero=AeroConfig(ground_effect=1.0)), START)
 
 
 @pytest.mark.timeout(900)
@@ -125,9 +129,9 @@ def test_off_is_exactly_issue_a(hovers):
     (_, _, rec_off), _ = hovers
     zero = SystemConfig(aero=AeroConfig(gust_tau=5.0, ground_coeff=3.0))
     assert Team(zero)._external is None
-    start = [[0.6, 0.5, 0.06], [0.6, -0.5, 0.06]]
-    assert _rollout_program(zero, start) == _rollout_program(SystemConfig(), start)
-    assert _rollout_program(SystemConfig(aero=AeroConfig(ground_effect=1.0)), start) != _rollout_program(SystemConfig(), start)
+    issue_a = _rollout_program(SystemConfig())
+    assert _rollout_program(zero) == issue_a
+    assert _rollout_program(SystemConfig(aero=AeroConfig(ground_effect=1.0))) != issue_a
     assert not np.any(np.asarray(rec_off[3]))
 
 

@@ -102,12 +102,12 @@ def test_same_seed_same_parameters_and_resume_after_sigkill(tmp_path):
 
     cfg = override(TrainConfig(), TINY)
     total = sum(s.env_steps(cfg) for s in plan(cfg))
-    ck_a = Checkpoints(a_out / "checkpoints")
+    ck_a, ck = Checkpoints(a_out / "checkpoints"), Checkpoints(ckdir)
     assert ck_a.latest_step() == total
-    for x, y in zip(jax.tree.leaves(ck_a.restore(first[0])), jax.tree.leaves(Checkpoints(ckdir).restore(first[0]))):
+    for x, y in zip(jax.tree.leaves(ck_a.restore(first[0])), jax.tree.leaves(ck.restore(first[0]))):
         np.testing.assert_array_equal(x, y)
+    ck_a.close()
 
-    ck = Checkpoints(ckdir)
     steps = ck.steps()
     assert steps[-1] == total and steps[0] >= first[0] and len(steps) >= 2
     for s in steps:  # every checkpoint restores, with a consistent position in the plan
