@@ -1,5 +1,6 @@
 """Sweeps (issue D): specs and their errors, grouping by program structure, a tiny batched sweep
-on CPU whose members train as they would alone, and resume that skips finished members."""
+on CPU whose members train as they would alone, and resume that skips finished members and
+only evaluates trained ones."""
 import dataclasses
 import json
 import os
@@ -154,18 +155,32 @@ def test_batched_member_trains_as_it_would_alone(swept):
 
 @pytest.mark.timeout(1500)
 def test_resume_skips_finished_members(swept):
+    """Killed after m002 trained but before its evaluation: m002 is only evaluated. Killed
+    before m003's group was logged: m003 trains again. m000 and m001 are left alone."""
     sweep, out, rows = swept
-    keep = out / "members" / "m000" / "row.json"
+    members_dir = out / "members"
+    keep = members_dir / "m000" / "row.json"
     stamp = keep.stat().st_mtime_ns
-    before = _policy_params(out / "members" / "m002" / "checkpoints")
-    os.remove(out / "members" / "m002" / "row.json")  # as if the sweep was killed before m002 finished
-    shutil.rmtree(out / "members" / "m002" / "eval")
+    m002 = _policy_params(members_dir / "m002" / "checkpoints")
+    m003 = _policy_params(members_dir / "m003" / "checkpoints")
+    logged = {m: (members_dir / m / "metrics.jsonl").stat().st_mtime_ns for m in ("m002", "m003")}
+    for m in ("m002", "m003"):
+        os.remove(members_dir / m / "row.json")
+        shutil.rmtree(members_dir / m / "eval")
+    log_path = out / "groups.json"
+    log = json.loads(log_path.read_text())
+    log[0]["members"].remove("m003")
+    log_path.write_text(json.dumps(log))
     again = run_sweep(sweep, out, show_progress=False)
     assert keep.stat().st_mtime_ns == stamp
-    log = json.loads((out / "groups.json").read_text())
-    assert len(log) == 2 and log[1]["members"] == ["m002"]
+    log = json.loads(log_path.read_text())
+    assert [e["members"] for e in log] == [["m000", "m001", "m002"], ["m003"]]
     assert [r["member"] for r in again] == ["m000", "m001", "m002", "m003"]
-    after = _policy_params(out / "members" / "m002" / "checkpoints")
-    assert _distance(before, after) < 0.5 * _distance(before, _policy_params(out / "members" / "m003" / "checkpoints"))
+    assert (members_dir / "m002" / "eval" / "results.json").is_file()
+    assert _distance(m002, _policy_params(members_dir / "m002" / "checkpoints")) == 0.0
+    assert (members_dir / "m002" / "metrics.jsonl").stat().st_mtime_ns == logged["m002"]
+    assert (members_dir / "m003" / "metrics.jsonl").stat().st_mtime_ns != logged["m003"]
+    retrained = _policy_params(members_dir / "m003" / "checkpoints")
+    assert _distance(m003, retrained) < 0.5 * _distance(m003, m002)
     with pytest.raises(ConfigError, match="holds a different sweep"):
         run_sweep(dataclasses.replace(sweep, seeds=2), out, show_progress=False)

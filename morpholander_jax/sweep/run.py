@@ -5,9 +5,10 @@ values.json, metrics.jsonl, checkpoints/, learning_curve.png, eval/ from issue C
 row.json once finished), groups.json (wall-clock per group and, with compare_sequential, the
 batched against sequential times), sweep.csv, sweep.md and sweep.png.
 
-A member with row.json is finished and skipped when the sweep is run again (resume); unfinished
-members are trained again from the start, batched with the other unfinished members of their
-group (a member trains the same in any batch).
+Resume (the sweep run again into its folder): a member with row.json is finished and skipped; a
+member listed in groups.json finished training (its final checkpoint is saved) and is only
+evaluated; any other member is trained again from the start, batched with the other untrained
+members of its group (a member trains the same in any batch).
 """
 from __future__ import annotations
 
@@ -102,15 +103,31 @@ def _train_group(trainer: BatchedPPO, cfgs, dirs, bar) -> tuple:
     return ts, round(time.time() - t0, 2), epoch_s
 
 
-def _save(directory: pathlib.Path, state, trainer: BatchedPPO) -> int:
-    steps = env_steps(state)
+def _save(directory: pathlib.Path, state, trainer: BatchedPPO) -> None:
     ckpts = Checkpoints(directory)
     try:
-        ckpts.save(steps, state, {"stage": len(trainer.stages) - 1, "stage_epoch": trainer.stages[-1].epochs,
-                                  "stage_name": trainer.stages[-1].name})
+        last = trainer.stages[-1]
+        ckpts.save(env_steps(state), state,
+                   {"stage": len(trainer.stages) - 1, "stage_epoch": last.epochs, "stage_name": last.name})
     finally:
         ckpts.close()
-    return steps
+
+
+def _evaluate_member(mid: str, values: dict, directory: pathlib.Path, sweep: SweepConfig, group_log: list) -> None:
+    """Issue C's protocol on a trained member's final checkpoint; writes its row.json."""
+    entry = next(e for e in reversed(group_log) if mid in e["members"])
+    ckpts = Checkpoints(directory / "checkpoints")
+    try:
+        steps = ckpts.latest_step()
+    finally:
+        ckpts.close()
+    learning_curve(directory, panels=MEMBER_PANELS)
+    t0 = time.time()
+    results = evaluate(run_policy(directory), str(directory), sweep.protocol, directory / "eval", show_progress=False)
+    last = json.loads((directory / "metrics.jsonl").read_text().splitlines()[-1])
+    row = report.row(mid, values, results, last, steps, entry["batched_wall_s"], len(entry["members"]),
+                     round(time.time() - t0, 2))
+    _write_atomic(directory / "row.json", json.dumps(row))
 
 
 def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True) -> list[dict]:
@@ -121,10 +138,11 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
     out.mkdir(parents=True, exist_ok=True)
     _write_atomic(out / "sweep.json", to_json(sweep))
     dirs = [out / "members" / member_id(i) for i in range(len(listed))]
-    todo = [[i for i in g if not (dirs[i] / "row.json").is_file()] for g in groups(sweep)]
-    todo = [g for g in todo if g]
     log_path = out / "groups.json"
     group_log = json.loads(log_path.read_text()) if log_path.is_file() else []
+    trained = {m for entry in group_log for m in entry["members"]}
+    todo = [[i for i in g if member_id(i) not in trained] for g in groups(sweep)]
+    todo = [g for g in todo if g]
     total = sum(sum(s.epochs for s in plan(listed[g[0]][1])) * (1 + (sweep.compare_sequential and len(g) > 1) * len(g))
                 for g in todo)
     bar = tqdm(total=total, desc="sweep", unit="epoch", disable=not show_progress, dynamic_ncols=True)
@@ -141,7 +159,8 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
             ts, wall, epoch_s = _train_group(trainer, cfgs, [dirs[i] for i in g], bar)
             entry = {"members": [member_id(i) for i in g], "batched_wall_s": wall, "batched_epoch_s": epoch_s,
                      "device": jax.devices()[0].device_kind, "worlds_per_member": cfgs[0].ppo.num_envs}
-            steps = [_save(dirs[i] / "checkpoints", _member(ts, k), trainer) for k, i in enumerate(g)]
+            for k, i in enumerate(g):
+                _save(dirs[i] / "checkpoints", _member(ts, k), trainer)
             if sweep.compare_sequential and len(g) > 1:
                 bar.set_description("sweep: the same members one by one")
                 alone = []
@@ -155,16 +174,10 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
                              speedup=round(sum(alone) / wall, 2))
             group_log.append(entry)
             _write_atomic(log_path, json.dumps(group_log, indent=2))
-            for k, i in enumerate(g):
+        for i in range(len(listed)):
+            if not (dirs[i] / "row.json").is_file():
                 bar.set_description(f"sweep: evaluating {member_id(i)}")
-                learning_curve(dirs[i], panels=MEMBER_PANELS)
-                t0 = time.time()
-                results = evaluate(run_policy(dirs[i]), str(dirs[i]), sweep.protocol, dirs[i] / "eval",
-                                   show_progress=False)
-                last = json.loads((dirs[i] / "metrics.jsonl").read_text().splitlines()[-1])
-                row = report.row(member_id(i), listed[i][0], results, last, steps[k], wall, len(g),
-                                 round(time.time() - t0, 2))
-                _write_atomic(dirs[i] / "row.json", json.dumps(row))
+                _evaluate_member(member_id(i), listed[i][0], dirs[i], sweep, group_log)
     finally:
         bar.close()
     rows = [json.loads((d / "row.json").read_text()) for d in dirs if (d / "row.json").is_file()]
