@@ -1,0 +1,12 @@
+# experiments/gpu.py (B), stopped at END seconds; the run folder is copied to $OUT/run.
+#   END=560 SETS="curriculum.hold_fraction=0 ppo.num_timesteps=20000000" bash scripts/gpu/train.sh
+#   RESUME=1 RUN=runs/gpu bash scripts/gpu/train.sh      # continue it on the same machine
+. scripts/gpu/common.sh
+RUN=${RUN:-runs/gpu}
+if [ "${RESUME:-0}" = 1 ]; then args="--resume $RUN"
+else args="--config experiments/gpu.py --out $RUN"; for s in $SETS; do args="$args --set $s"; done; fi
+stamp "$PY -m morpholander_jax train $args"
+timeout -s INT -k 15 "$(left "${END:-560}")" "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train.log" 2>&1
+stamp "train rc=$?"
+mkdir -p "$OUT/run" && cp -r "$RUN/." "$OUT/run/"
+stamp done
