@@ -115,18 +115,14 @@ def _save(directory: pathlib.Path, state, trainer: BatchedPPO) -> None:
 
 def _evaluate_member(mid: str, values: dict, directory: pathlib.Path, sweep: SweepConfig, group_log: list) -> None:
     """Issue C's protocol on a trained member's final checkpoint; writes its row.json."""
-    entry = next(e for e in reversed(group_log) if mid in e["members"])
-    ckpts = Checkpoints(directory / "checkpoints")
-    try:
-        steps = ckpts.latest_step()
-    finally:
-        ckpts.close()
+    entry = next(e for e in group_log if mid in e["members"])  # a member is trained in one group only
     learning_curve(directory, panels=MEMBER_PANELS)
     t0 = time.time()
-    results = evaluate(run_policy(directory), str(directory), sweep.protocol, directory / "eval", show_progress=False)
+    policy = run_policy(directory)
+    results = evaluate(policy, str(directory), sweep.protocol, directory / "eval", show_progress=False)
     last = json.loads((directory / "metrics.jsonl").read_text().splitlines()[-1])
-    row = report.row(mid, values, results, last, steps, entry["batched_wall_s"], len(entry["members"]),
-                     round(time.time() - t0, 2))
+    row = report.row(mid, values, results, last, policy.header["source"]["env_steps"], entry["batched_wall_s"],
+                     len(entry["members"]), round(time.time() - t0, 2))
     _write_atomic(directory / "row.json", json.dumps(row))
 
 
