@@ -1,5 +1,6 @@
 """`make sweep` on a CPU: 4 members (learning rate x velocity weight alpha) on `even`, batched in
-one program, each evaluated on 8 held-out `even` trials. About 15 minutes on 2 cores."""
+one program, each evaluated on 8 held-out `even` trials. About 15 minutes on 2 cores.
+Sized like `cpu.py` (32 worlds, unroll 10): many small PPO training steps, 64 per member."""
 import dataclasses
 
 from morpholander_jax.config import override
@@ -10,11 +11,11 @@ from morpholander_jax.train.config import TrainConfig
 BASE = override(TrainConfig(), [
     "env.task.scenario=even",
     "curriculum.hold_fraction=0",
-    "ppo.num_timesteps=40000",
-    "ppo.num_envs=64",
-    "ppo.batch_size=64",
+    "ppo.num_timesteps=80000",
+    "ppo.num_envs=32",
+    "ppo.batch_size=32",
     "ppo.num_minibatches=4",
-    "ppo.unroll_length=20",
+    "ppo.unroll_length=10",
     "ppo.num_updates_per_batch=4",
     "ppo.num_evals=3",
 ])
