@@ -1,10 +1,11 @@
 # E's benches, one process each so that each writes its bench.json before the next starts;
 # all stop at END seconds. Results under $OUT/<name>/.
+END=${END:-300}
 . scripts/gpu/common.sh
 b() {
   name=$1; shift
-  [ "$(left "${END:-300}")" -gt 25 ] || return 0
-  timeout -s INT -k 15 "$(left "${END:-300}")" "$PY" -m morpholander_jax bench "$@" --out "$OUT/$name" > "$OUT/$name.log" 2>&1
+  [ "$(left)" -gt 25 ] || return 0
+  bounded "$PY" -m morpholander_jax bench "$@" --out "$OUT/$name" > "$OUT/$name.log" 2>&1
   stamp "$name rc=$?"
 }
 b phys16k --worlds 16384 --steps 100

@@ -1,8 +1,9 @@
 # Sourced by the jobs in scripts/gpu/, run from the repo root. Either PY is an environment with
 # the project installed (`make install GPU=1`, PY=.venv/bin/python), or, on an offline GPU
 # machine whose image has jax but not mujoco, mujoco-mjx or brax, WHEELS names a folder of their
-# wheels (pip download) that are installed first. Sets PYTHONPATH, the XLA flags, `left N`
-# (seconds to the deadline N, counted from the job's start) and `stamp` (a line in
+# wheels (pip download) that are installed first. Sets PYTHONPATH, the XLA flags, `left`
+# (seconds to the deadline END, counted from the job's start), `bounded CMD...` (CMD stopped at
+# END, SIGINT then SIGKILL), `set_args` (SETS as --set options) and `stamp` (a line in
 # $OUT/job.txt). Results go to $OUT (default runs/gpu_job).
 T0=$(date +%s)
 OUT=${OUT:-runs/gpu_job}
@@ -14,7 +15,10 @@ if [ -n "${WHEELS:-}" ]; then
 fi
 # shorter GPU compiles: no autotuning of the (small) matmuls; its effect is not yet measured
 export XLA_FLAGS=${XLA_FLAGS:---xla_gpu_autotune_level=0}
-left() { local s=$(( $1 - ($(date +%s) - T0) )); echo $(( s > 1 ? s : 1 )); }
+END=${END:-560}
+left() { local s=$(( END - ($(date +%s) - T0) )); echo $(( s > 1 ? s : 1 )); }
+bounded() { timeout -s INT -k 15 "$(left)" "$@"; }
+set_args() { for s in ${SETS:-}; do printf -- ' --set %s' "$s"; done; }
 stamp() { echo "$* at $(( $(date +%s) - T0 )) s" >> "$OUT/job.txt"; }
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || echo "no nvidia-smi"; } > "$OUT/job.txt" 2>&1
 "$PY" -c "import jax; print('jax', jax.__version__, jax.devices())" >> "$OUT/job.txt" 2>&1

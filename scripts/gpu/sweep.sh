@@ -1,9 +1,9 @@
 # experiments/sweep_gpu.py (D), stopped at END seconds; the sweep folder is copied to $OUT/sweep.
 # Members that finished training are only evaluated when the sweep is rerun (elsewhere too).
 . scripts/gpu/common.sh
-args="--config experiments/sweep_gpu.py --out runs/sweep_gpu"; for s in $SETS; do args="$args --set $s"; done
+args="--config experiments/sweep_gpu.py --out runs/sweep_gpu$(set_args)"
 stamp "$PY -m morpholander_jax sweep $args"
-timeout -s INT -k 15 "$(left "${END:-560}")" "$PY" -m morpholander_jax sweep $args --no-progress > "$OUT/sweep.log" 2>&1
+bounded "$PY" -m morpholander_jax sweep $args --no-progress > "$OUT/sweep.log" 2>&1
 stamp "sweep rc=$?"
 mkdir -p "$OUT/sweep" && cp -r runs/sweep_gpu/. "$OUT/sweep/"
 stamp done

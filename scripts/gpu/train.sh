@@ -4,9 +4,9 @@
 . scripts/gpu/common.sh
 RUN=${RUN:-runs/gpu}
 if [ "${RESUME:-0}" = 1 ]; then args="--resume $RUN"
-else args="--config experiments/gpu.py --out $RUN"; for s in $SETS; do args="$args --set $s"; done; fi
+else args="--config experiments/gpu.py --out $RUN$(set_args)"; fi
 stamp "$PY -m morpholander_jax train $args"
-timeout -s INT -k 15 "$(left "${END:-560}")" "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train.log" 2>&1
+bounded "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train.log" 2>&1
 stamp "train rc=$?"
 mkdir -p "$OUT/run" && cp -r "$RUN/." "$OUT/run/"
 stamp done
