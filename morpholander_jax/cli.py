@@ -57,11 +57,15 @@ def _batched_keys() -> str:
     return ", ".join(BATCHED_KEYS)
 
 
+# `--set a=1 b=2` and `--set a=1 --set b=2` both give [a=1, b=2]; no command has positionals to swallow
+_SET = dict(action="extend", nargs="+", default=[], metavar="KEY=VALUE")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="morpholander_jax", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     common = _Parser(add_help=False)
-    common.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    common.add_argument("--set", **_SET,
                         help="override a SystemConfig field, dotted (e.g. levelling.raise_step=5)")
     b = sub.add_parser("bench", parents=[common], help="physics steps/s vs world count, and the C MuJoCo baseline")
     b.add_argument("--worlds", type=_world_counts, default=[1, 16, 64, 256], help="comma-separated world counts")
@@ -81,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", type=pathlib.Path, default=None,
                    help="experiment file defining CONFIG (default: experiments/gpu.py on a GPU, else cpu.py)")
     t.add_argument("--out", type=pathlib.Path, default=None, help="run folder (default runs/<config name>)")
-    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    t.add_argument("--set", **_SET,
                    help="override a TrainConfig field, dotted (e.g. ppo.num_envs=4096, env.task.scenario=uneven)")
     t.add_argument("--resume", type=pathlib.Path, default=None, metavar="RUN",
                    help="continue the run in RUN from its latest checkpoint, with its saved config")
@@ -93,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=1, help="evaluation seed: held-out terrain ids and start states")
     e.add_argument("--rest-s", type=_positive(float), default=1.0, help="seconds resting on the pad for a touchdown")
     e.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default <run>/eval or runs/eval)")
-    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    e.add_argument("--set", **_SET,
                    help="override an EnvConfig field, dotted (e.g. task.start_distance=2.0, randomize.mass=0.2, "
                         "system.n_followers=3)")
     e.add_argument("--no-video", action="store_true", help="skip the GIFs")
@@ -102,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description=SWEEP_HELP.format(batched=_batched_keys()), formatter_class=argparse.RawDescriptionHelpFormatter)
     w.add_argument("--config", type=pathlib.Path, required=True, help="experiment file defining SWEEP")
     w.add_argument("--out", type=pathlib.Path, default=None, help="sweep folder (default runs/<config name>)")
-    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    w.add_argument("--set", **_SET,
                    help="override a SweepConfig field, dotted (e.g. seeds=3, base.ppo.num_envs=64, protocol.trials=4)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX)")

@@ -59,3 +59,11 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
     lines = [l for l in proc.stderr.splitlines() if "error" in l]
     assert len(lines) == 1 and message in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", [["train"], ["eval", "--policy", "p.npz"], ["sweep", "--config", "s.py"], ["demo"]])
+def test_set_takes_several_overrides_per_flag(command):
+    from morpholander_jax.cli import build_parser
+    args = build_parser().parse_args([*command, "--set", "a=1", "b=2", "--set", "c=3", "--out", "x"])
+    assert args.set == ["a=1", "b=2", "c=3"]
+    assert build_parser().parse_args(command).set == []
