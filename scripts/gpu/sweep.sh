@@ -5,5 +5,5 @@ args="--config experiments/sweep_gpu.py --out runs/sweep_gpu$(set_args)"
 stamp "$PY -m morpholander_jax sweep $args"
 bounded "$PY" -m morpholander_jax sweep $args --no-progress > "$OUT/sweep.log" 2>&1
 stamp "sweep rc=$?"
-mkdir -p "$OUT/sweep" && cp -r runs/sweep_gpu/. "$OUT/sweep/"
+[ -d runs/sweep_gpu ] && mkdir -p "$OUT/sweep" && cp -r runs/sweep_gpu/. "$OUT/sweep/"
 stamp done
