@@ -4,6 +4,7 @@ import sys
 
 import pytest
 
+from morpholander_jax.cli import build_parser
 from morpholander_jax.config import ConfigError, override, to_json, validate
 from morpholander_jax.system import SystemConfig
 
@@ -63,7 +64,6 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
 
 @pytest.mark.parametrize("command", [["train"], ["eval", "--policy", "p.npz"], ["sweep", "--config", "s.py"], ["demo"]])
 def test_set_takes_several_overrides_per_flag(command):
-    from morpholander_jax.cli import build_parser
     args = build_parser().parse_args([*command, "--set", "a=1", "b=2", "--set", "c=3", "--out", "x"])
     assert args.set == ["a=1", "b=2", "c=3"]
     assert build_parser().parse_args(command).set == []
