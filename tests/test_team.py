@@ -160,3 +160,30 @@ def test_step_compiles_once(sim):
     for heights in (FLAT, _step_terrain()):
         sim(heights, HOVER, jnp.array([0.1, 0.0, 0.0]), seconds=0.5)
     assert sim.roll._cache_size() == before == 1
+
+
+def test_contact_limit_keeps_every_penetrating_contact(team):
+    """The default limit (24 of 72 contacts for 2 followers) only drops contacts that exert no
+    force: with every body resting on rough terrain, the unlimited scene never has as many
+    penetrating contacts as the limit, and both scenes end in the same state."""
+    full = Team(SystemConfig(max_contacts=0))
+    heights = jax.vmap(team.terrain_heights)(jax.random.split(jax.random.PRNGKey(3), 4))
+    ground = jnp.array([[1.5, 0.375, 0.0], [1.5, -0.375, 0.0]])  # followers resting on the terrain
+    sp = jnp.zeros((CHUNK, 2, 3))
+
+    def run(t):
+        models, axes = t.with_terrains(t.mjx_model, heights)
+
+        def one(m, h):
+            st = t.init(m, h, ground)
+            count = lambda s: jnp.sum(s.data._impl.contact.dist < 0)
+            st, n = t.rollout(m, st, sp, count)
+            return st.data.qpos, n
+        q, n = jax.jit(jax.vmap(one, in_axes=(axes, 0)))(models, heights)
+        return q, n, mjx.make_data(t.mjx_model)._impl.contact.dist.shape[-1]
+
+    q_lim, _, ncon_lim = run(team)
+    q_full, n_full, ncon_full = run(full)
+    assert (ncon_lim, ncon_full) == (team.cfg.contact_limit, 72) == (24, 72)
+    assert 8 <= int(n_full.max()) < team.cfg.contact_limit
+    np.testing.assert_allclose(np.asarray(q_lim), np.asarray(q_full), atol=1e-4)

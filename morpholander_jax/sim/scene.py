@@ -41,8 +41,13 @@ def build_spec(n_followers: int = 2) -> mujoco.MjSpec:
     return spec
 
 
-def load_model(n_followers: int = 2) -> mujoco.MjModel:
-    return build_spec(n_followers).compile()
+def load_model(n_followers: int = 2, max_contacts: int = 0) -> mujoco.MjModel:
+    """The compiled scene. `max_contacts` > 0 keeps MJX's `max_contact_points` deepest contacts
+    a tick (of 72 allocated; C MuJoCo ignores it); 0 keeps all."""
+    spec = build_spec(n_followers)
+    if max_contacts > 0:
+        spec.add_numeric(name="max_contact_points", data=[max_contacts])
+    return spec.compile()
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

@@ -42,6 +42,10 @@ class SystemConfig:
     solver_iterations: int = 4
     ls_iterations: int = 8
     cone: str = "pyramidal"  # friction cone: "pyramidal" (4 rows a contact) or "elliptic" (3)
+    # MJX keeps the deepest this many contacts a tick; 0: all it allocates (72 with 2 followers);
+    # -1: 8 per body that touches the ground (leader, followers), above the 17 penetrating
+    # contacts measured with everything resting on rough terrain (docs/performance.md)
+    max_contacts: int = -1
     cascade: CascadeConfig = CascadeConfig()
     levelling: LevellingConfig = LevellingConfig()
     terrain: TerrainConfig = TerrainConfig()
@@ -53,6 +57,7 @@ class SystemConfig:
         require(self.solver_iterations >= 1, "solver_iterations", "must be >= 1")
         require(self.ls_iterations >= 1, "ls_iterations", "must be >= 1")
         require(self.cone in CONES, "cone", f"must be one of {sorted(CONES)}, got {self.cone!r}")
+        require(self.max_contacts >= -1, "max_contacts", f"must be >= -1 (-1: auto, 0: all), got {self.max_contacts}")
         try:
             self.levelling.sample_ticks(self.physics_hz)
         except ConfigError as exc:
@@ -61,6 +66,11 @@ class SystemConfig:
             dataclasses.replace(self.cascade, physics_hz=self.physics_hz)
         except ValueError as exc:
             raise ConfigError(f"physics_hz: {exc}") from None
+
+    @property
+    def contact_limit(self) -> int:
+        """Contacts MJX keeps a tick (0: all)."""
+        return 8 * (self.n_followers + 1) if self.max_contacts == -1 else self.max_contacts
 
 
 @struct.dataclass
@@ -92,7 +102,7 @@ class Team:
         cfg = dataclasses.replace(cfg, cascade=dataclasses.replace(cfg.cascade, physics_hz=cfg.physics_hz))
         cfg.validate()
         self.cfg = cfg
-        mj = scene.load_model(cfg.n_followers)
+        mj = scene.load_model(cfg.n_followers, cfg.contact_limit)
         mj.opt.timestep = 1.0 / cfg.physics_hz
         mj.opt.iterations = cfg.solver_iterations
         mj.opt.ls_iterations = cfg.ls_iterations
