@@ -2,8 +2,9 @@
 
 One curriculum stage (land): on 2 cores each extra stage costs another ~2.5 min of compilation.
 Few worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training
-step takes 1280 of them (128 training steps in the run, against 16 with 128 worlds x 20 steps),
-which learned faster on both seeds tried (docs/training.md).
+step takes 1280 of them (200 training steps in the run, against 16 with 128 worlds x 20 steps),
+which learned faster on both seeds tried (docs/training.md). 256k env steps since the contact
+limit made the physics 1.75x faster on CPU (session 11: 12.5 min, against 9.4 min for 164k).
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
@@ -11,7 +12,7 @@ from morpholander_jax.train.config import TrainConfig
 CONFIG = override(TrainConfig(), [
     "env.task.scenario=even",
     "curriculum.hold_fraction=0",
-    "ppo.num_timesteps=160000",
+    "ppo.num_timesteps=256000",
     "ppo.num_envs=32",
     "ppo.batch_size=32",
     "ppo.num_minibatches=4",
