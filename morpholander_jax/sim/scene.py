@@ -42,8 +42,8 @@ def build_spec(n_followers: int = 2) -> mujoco.MjSpec:
 
 
 def load_model(n_followers: int = 2, max_contacts: int = 0) -> mujoco.MjModel:
-    """The compiled scene. `max_contacts` > 0 keeps MJX's `max_contact_points` deepest contacts
-    a tick (of 72 allocated; C MuJoCo ignores it); 0 keeps all."""
+    """The compiled scene. `max_contacts` > 0 sets MJX's `max_contact_points`: the deepest that
+    many contacts are kept each tick (C MuJoCo ignores it); 0 keeps all MJX allocates."""
     spec = build_spec(n_followers)
     if max_contacts > 0:
         spec.add_numeric(name="max_contact_points", data=[max_contacts])

@@ -32,6 +32,9 @@ from morpholander_jax.sim.aero import AeroConfig, AeroState
 from morpholander_jax.sim.terrain import TerrainConfig
 
 GRAVITY = 9.81
+# Contacts kept per body resting on the ground (leader, each follower) by max_contacts = -1: with
+# every body at rest on rough terrain at most 17 of the two-follower scene's 72 penetrate.
+CONTACTS_PER_GROUNDED_BODY = 8
 CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 
 
@@ -43,8 +46,7 @@ class SystemConfig:
     ls_iterations: int = 8
     cone: str = "pyramidal"  # friction cone: "pyramidal" (4 rows a contact) or "elliptic" (3)
     # MJX keeps the deepest this many contacts a tick; 0: all it allocates (72 with 2 followers);
-    # -1: 8 per body that touches the ground (leader, followers), above the 17 penetrating
-    # contacts measured with everything resting on rough terrain (docs/performance.md)
+    # -1: CONTACTS_PER_GROUNDED_BODY per body on the ground (docs/performance.md)
     max_contacts: int = -1
     cascade: CascadeConfig = CascadeConfig()
     levelling: LevellingConfig = LevellingConfig()
@@ -70,7 +72,9 @@ class SystemConfig:
     @property
     def contact_limit(self) -> int:
         """Contacts MJX keeps a tick (0: all)."""
-        return 8 * (self.n_followers + 1) if self.max_contacts == -1 else self.max_contacts
+        if self.max_contacts == -1:
+            return CONTACTS_PER_GROUNDED_BODY * (self.n_followers + 1)
+        return self.max_contacts
 
 
 @struct.dataclass
