@@ -12,6 +12,7 @@ from morpholander_jax.envs.config import EnvConfig, TaskConfig
 from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn, training_terrain_id
 from morpholander_jax.evaluate import video
 from morpholander_jax.evaluate.metrics import experiment_metrics, touchdowns
+from morpholander_jax.evaluate.plots import axis_limit
 from morpholander_jax.evaluate.trajectories import Trajectories
 from morpholander_jax.system import Team
 from policy_fixtures import linear_policy
@@ -67,6 +68,15 @@ def test_hover_and_short_rests_do_not_count():
     assert touchdowns(tr, rest_s=2.0)[0].tolist() == [-1, -1]  # 80 steps at rest < 100 needed
     fast = Trajectories(**{**tr.__dict__, "vel": np.full_like(tr.vel, 0.1)})
     assert (touchdowns(fast, 1.0) == -1).all()
+
+
+def test_landing_plot_shows_every_landing():
+    """The landing-position panel's square view covers the farthest landing (a 6.4 cm shift was
+    clipped by the old fixed view, half the pad half width: 4.4 cm) and keeps a 3 cm minimum."""
+    pts = [np.array([[1.0, -0.5]]), np.array([[-6.4, 2.0], [0.2, 0.1]])]
+    assert axis_limit(pts) == pytest.approx(1.15 * 6.4)
+    assert axis_limit([np.array([[0.4, 0.3]])]) == 3.0
+    assert axis_limit([]) == 3.0
 
 
 def test_trajectories_round_trip(tmp_path):

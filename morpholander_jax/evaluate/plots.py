@@ -25,6 +25,12 @@ def _yaw(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def axis_limit(points: list[np.ndarray], minimum: float = 3.0, margin: float = 1.15) -> float:
+    """Half width of a square view centred on 0 that shows every point ([n, 2] arrays)."""
+    extent = max((float(np.abs(p).max()) for p in points if p.size), default=0.0)
+    return max(minimum, margin * extent)
+
+
 def landing_positions(trajs: dict[str, Trajectories], out: pathlib.Path, rest_s: float = 1.0) -> pathlib.Path:
     """The paper's panel a: each follower's resting position relative to its pad's centre, in the
     leader's heading frame (cm), one panel per experiment, the pad square drawn."""
@@ -35,6 +41,7 @@ def landing_positions(trajs: dict[str, Trajectories], out: pathlib.Path, rest_s:
         n = rest_steps(tr, rest_s)
         half = 100 * tr.pad_half
         ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, color="0.4"))
+        shown = []
         for f in range(F):
             ok = td[:, f] >= 0
             if not ok.any():
@@ -46,11 +53,15 @@ def landing_positions(trajs: dict[str, Trajectories], out: pathlib.Path, rest_s:
             c, s = np.cos(-yaw), np.sin(-yaw)
             local = 100 * np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], -1)
             ax.scatter(local[:, 0], local[:, 1], s=18, label=f"follower {f}")
+            shown.append(local)
         ax.plot(0, 0, "k+", ms=12)
-        lim = max(3.0, half * 0.5)
+        lim = axis_limit(shown, minimum=1.1 * half)  # the pad square always in view
         ax.set(xlim=(-lim, lim), ylim=(-lim, lim), aspect="equal", title=f"{name}: landing positions",
                xlabel="x along leader heading (cm)", ylabel="y (cm)")
-        ax.legend(fontsize=8)
+        if shown:
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0, lim / 2, "no follower landed", ha="center")
     return _save(fig, out / "landing_positions.png")
 
 

@@ -13,4 +13,5 @@ b env4k --worlds 4096 --steps 100 --env
 b train4k --worlds 4096 --steps 50 --train --train-steps 1
 b phys64k --worlds 65536 --steps 50
 b prof16k --worlds 16384 --steps 100 --profile
+pack
 stamp done

@@ -4,7 +4,9 @@
 # wheels (pip download) that are installed first. Sets PYTHONPATH, the XLA flags, `left`
 # (seconds to the deadline END, counted from the job's start), `bounded CMD...` (CMD stopped at
 # END, SIGINT then SIGKILL), `set_args` (SETS as --set options) and `stamp` (a line in
-# $OUT/job.txt). Results go to $OUT (default runs/gpu_job).
+# $OUT/job.txt) and `pack` (with PACK=1, $OUT's results as one results.tgz beside job.txt and the
+# files named, for a device tool that returns only a few files). Results go to $OUT (default
+# runs/gpu_job); give each job of one command its own OUT folder.
 T0=$(date +%s)
 OUT=${OUT:-runs/gpu_job}
 PY=${PY:-python3}
@@ -20,6 +22,14 @@ left() { local s=$(( END - ($(date +%s) - T0) )); echo $(( s > 1 ? s : 1 )); }
 bounded() { timeout -s INT -k 15 "$(left)" "$@"; }
 set_args() { for s in ${SETS:-}; do printf -- ' --set %s' "$s"; done; }
 stamp() { echo "$* at $(( $(date +%s) - T0 )) s" >> "$OUT/job.txt"; }
+pack() {
+  [ "${PACK:-0}" = 1 ] || return 0
+  tar czf /tmp/results.tgz -C "$OUT" --exclude=./job.txt . && mv /tmp/results.tgz "$OUT/results.tgz" || return 1
+  local keep=(! -name job.txt ! -name results.tgz) k
+  for k in "$@"; do keep+=(! -name "$k"); done
+  find "$OUT" -mindepth 1 -maxdepth 1 "${keep[@]}" -exec rm -rf {} +
+  stamp "packed"
+}
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || echo "no nvidia-smi"; } > "$OUT/job.txt" 2>&1
 "$PY" -c "import jax; print('jax', jax.__version__, jax.devices())" >> "$OUT/job.txt" 2>&1
 stamp "set up"
