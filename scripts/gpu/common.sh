@@ -4,8 +4,9 @@
 # wheels (pip download) that are installed first. Sets PYTHONPATH, the XLA flags, `left`
 # (seconds to the deadline END, counted from the job's start), `bounded CMD...` (CMD stopped at
 # END, SIGINT then SIGKILL), `set_args` (SETS as --set options) and `stamp` (a line in
-# $OUT/job.txt) and `pack` (with PACK=1, $OUT's results as one results.tgz beside job.txt and the
-# files named, for a device tool that returns only a few files). Results go to $OUT (default
+# $OUT/job.txt) and `pack [FILE...]` (with PACK=1, $OUT's results as one results.tgz beside
+# job.txt and copies of the FILEs named, paths under $OUT, for a device tool that returns only a
+# few files). Results go to $OUT (default
 # runs/gpu_job); give each job of one command its own OUT folder.
 T0=$(date +%s)
 OUT=${OUT:-runs/gpu_job}
@@ -25,9 +26,10 @@ stamp() { echo "$* at $(( $(date +%s) - T0 )) s" >> "$OUT/job.txt"; }
 pack() {
   [ "${PACK:-0}" = 1 ] || return 0
   tar czf /tmp/results.tgz -C "$OUT" --exclude=./job.txt . && mv /tmp/results.tgz "$OUT/results.tgz" || return 1
-  local keep=(! -name job.txt ! -name results.tgz) k
-  for k in "$@"; do keep+=(! -name "$k"); done
+  local keep=(! -name job.txt ! -name results.tgz) f
+  for f in "$@"; do [ -f "$OUT/$f" ] && cp "$OUT/$f" /tmp/; keep+=(! -name "$(basename "$f")"); done
   find "$OUT" -mindepth 1 -maxdepth 1 "${keep[@]}" -exec rm -rf {} +
+  for f in "$@"; do [ -f "/tmp/$(basename "$f")" ] && mv "/tmp/$(basename "$f")" "$OUT/"; done
   stamp "packed"
 }
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || echo "no nvidia-smi"; } > "$OUT/job.txt" 2>&1

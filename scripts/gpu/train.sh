@@ -12,6 +12,5 @@ stamp "train rc=$?"
 mkdir -p "$OUT/run" && cp -r "$RUN/." "$OUT/run/"
 bounded "$PY" -m morpholander_jax export --run "$RUN" --out "$OUT/run/policy.npz" --no-onnx > "$OUT/export.log" 2>&1
 stamp "export rc=$?"
-[ "${PACK:-0}" = 1 ] && cp "$OUT/run/policy.npz" "$OUT/run/metrics.jsonl" "$OUT/" 2>/dev/null
-pack policy.npz metrics.jsonl
+pack run/policy.npz run/metrics.jsonl
 stamp done
