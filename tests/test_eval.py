@@ -12,8 +12,9 @@ from morpholander_jax.envs.config import EnvConfig, TaskConfig
 from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn, training_terrain_id
 from morpholander_jax.evaluate import video
 from morpholander_jax.evaluate.metrics import experiment_metrics, touchdowns
-from morpholander_jax.evaluate.plots import axis_limit
+from morpholander_jax.evaluate.plots import axis_limit, levelling_trial
 from morpholander_jax.evaluate.trajectories import Trajectories
+from morpholander_jax.leader.levelling import LevellingConfig
 from morpholander_jax.system import Team
 from policy_fixtures import linear_policy
 
@@ -79,6 +80,16 @@ def test_landing_plot_shows_every_landing():
     assert axis_limit([]) == 3.0
 
 
+def test_levelling_plot_shows_the_most_tilted_trial():
+    """Session 13's figure showed trial 0, whose leader never tilted (0.03 deg) while trial 2 went
+    to 11.8 deg: the figure is of the trial with the largest peak tilt."""
+    tilt = np.zeros((4, 50))
+    tilt[0, 10] = 0.0005
+    tilt[2, 20:30] = np.linspace(0.2, 0.0, 10)
+    tilt[3, 5] = 0.1
+    assert levelling_trial(tilt) == 2
+
+
 def test_trajectories_round_trip(tmp_path):
     tr = _synthetic()
     tr.save(tmp_path / "t.npz")
@@ -131,6 +142,8 @@ def test_eval_lands_and_writes_everything(relocated_eval):
     assert set(tr.terrain_ids.tolist()) == set(heldout_terrain_ids(3, 2).tolist())
     lead = np.linalg.norm(tr.pad[:, -1, 0, :2] - tr.pad[:, 0, 0, :2], axis=-1)
     assert np.all(np.abs(lead - 0.5) < 0.05)  # the leader really relocated by relocate_distance
+    # levelling recorded as foot lifts in metres (session 13 stored raw 0..100 set-points, plotted as 1e5 mm)
+    assert 0.0 < tr.leg_x.max() <= LevellingConfig().max_lift
     for f in ("landing_positions.png", "trajectories_3d.png", "levelling_relocated.png"):
         assert (out / f).stat().st_size > 10_000
 

@@ -84,14 +84,23 @@ def trajectories_3d(trajs: dict[str, Trajectories], out: pathlib.Path, trial: in
     return _save(fig, out / "trajectories_3d.png")
 
 
-def levelling(tr: Trajectories, name: str, out: pathlib.Path, trial: int = 0) -> pathlib.Path:
-    """The leader's base tilt and its four leg set-points over time (the paper's levelling figure)."""
+def levelling_trial(leader_tilt: np.ndarray) -> int:
+    """The trial whose leader tilts most ([trials, T] rad): the leader starts level, so on gentle
+    terrain a trial may show no levelling at all, and the figure should show the algorithm work."""
+    return int(np.argmax(np.max(leader_tilt, axis=1)))
+
+
+def levelling(tr: Trajectories, name: str, out: pathlib.Path, trial: int | None = None) -> pathlib.Path:
+    """The leader's base tilt and its four leg set-points over time (the paper's levelling figure),
+    for `trial`, by default the one with the largest tilt."""
+    auto = trial is None
+    trial = levelling_trial(tr.leader_tilt) if auto else trial
     t = np.arange(tr.shape[1]) * tr.dt
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
     a1.plot(t, np.degrees(tr.leader_tilt[trial]))
-    a1.set(ylabel="base tilt (deg)", title=f"{name}: leader levelling, trial {trial}")
+    a1.set(ylabel="base tilt (deg)", title=f"{name}: leader levelling, trial {trial}" + (" (the most tilted)" if auto else ""))
     for leg in range(tr.leg_x.shape[-1]):
         a2.plot(t, 1000 * tr.leg_x[trial, :, leg], label=f"leg {leg}")
-    a2.set(xlabel="time (s)", ylabel="leg set-point x (mm)")
+    a2.set(xlabel="time (s)", ylabel="foot lift set-point (mm)")
     a2.legend(fontsize=8, ncol=4)
     return _save(fig, out / f"levelling_{name}.png")

@@ -19,6 +19,7 @@ from morpholander_jax.envs.config import EnvConfig, RewardConfig
 from morpholander_jax.envs.landing import LandingEnv
 from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn
 from morpholander_jax.evaluate.trajectories import Trajectories
+from morpholander_jax.leader.levelling import foot_lift
 from morpholander_jax.policy_numpy import NumpyPolicy
 from morpholander_jax.system.team import quat_tilt
 
@@ -83,7 +84,8 @@ def _rollout(cfg: EnvConfig, arch: tuple, trials: int, seed: int, steps: int):
             return dict(pos=s.pos, vel=s.vel, pad=team.pad_pos(ts.data)[pad_of],
                         target=env.landing_points(ts.data, env.hover_at(tick)), hover=env.hover_at(tick),
                         crash=metrics["crash"] > 0, blowup=metrics["blowup"] > 0, leader_quat=q,
-                        leader_tilt=quat_tilt(q), leg_x=ts.level.x, qpos=ts.data.qpos)
+                        leader_tilt=quat_tilt(q), leg_x=foot_lift(cfg.system.levelling, ts.level.x),
+                        qpos=ts.data.qpos)
         return jax.vmap(one)(state.pipeline_state, state.info["tick"], state.metrics)
 
     @jax.jit

@@ -111,8 +111,13 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     return LevellingState(x=x, samples=samples, tick=state.tick + 1)
 
 
+def foot_lift(cfg: LevellingConfig, x: jax.Array) -> jax.Array:
+    """Set-points x [..., 4] (segments, 0..x_max) as foot lifts (m)."""
+    return x / cfg.x_max * cfg.max_lift
+
+
 def leg_targets(cfg: LevellingConfig, geom: LegGeometry, x: jax.Array) -> jax.Array:
     """Joint targets [4, 3] (shoulder, hip, knee) that lift each foot by x/x_max * max_lift."""
-    lift = x / cfg.x_max * cfg.max_lift
+    lift = foot_lift(cfg, x)
     q_shoulder, q_knee = leg_ik(geom, jnp.full_like(lift, cfg.foot_offset), -cfg.stance_depth + lift)
     return jnp.stack([q_shoulder, jnp.zeros_like(lift), q_knee], axis=-1)
