@@ -14,7 +14,6 @@ from morpholander_jax.evaluate import video
 from morpholander_jax.evaluate.metrics import experiment_metrics, touchdowns
 from morpholander_jax.evaluate.plots import axis_limit, levelling_trial
 from morpholander_jax.evaluate.trajectories import Trajectories
-from morpholander_jax.leader.levelling import LevellingConfig
 from morpholander_jax.system import Team
 from policy_fixtures import linear_policy
 
@@ -142,8 +141,9 @@ def test_eval_lands_and_writes_everything(relocated_eval):
     assert set(tr.terrain_ids.tolist()) == set(heldout_terrain_ids(3, 2).tolist())
     lead = np.linalg.norm(tr.pad[:, -1, 0, :2] - tr.pad[:, 0, 0, :2], axis=-1)
     assert np.all(np.abs(lead - 0.5) < 0.05)  # the leader really relocated by relocate_distance
-    # levelling recorded as foot lifts in metres (session 13 stored raw 0..100 set-points, plotted as 1e5 mm)
-    assert 0.0 < tr.leg_x.max() <= LevellingConfig().max_lift
+    # the leader stays level on its pads' terrain, so the tilt gate keeps every foot down (without
+    # it, session 13's level leader raised all four feet to the limit in 12 of 16 trials)
+    assert np.all(tr.leg_x == 0.0)
     for f in ("landing_positions.png", "trajectories_3d.png", "levelling_relocated.png"):
         assert (out / f).stat().st_size > 10_000
 

@@ -1,11 +1,13 @@
 """Algorithm 1 decisions on hand-made load sequences, and the leg IK."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from morpholander_jax.leader import LegGeometry, leg_fk, leg_ik
-from morpholander_jax.leader.levelling import (LevellingConfig, init_levelling, leg_targets, levelling_step,
+from morpholander_jax.leader.levelling import (LevellingConfig, foot_lift, init_levelling, leg_targets, levelling_step,
                                                shoulder_load, update_setpoint)
 from morpholander_jax.sim import scene
 
@@ -104,3 +106,20 @@ def test_still_gate_skips_decisions_while_moving():
     literal = LevellingConfig(start_time=0.0, still_speed=0.0)  # <= 0: the paper's rule as is
     state = levelling_step(literal, HZ, init_levelling(literal), jnp.full(4, 10.0), 0.5)
     assert float(state.x[0]) == 10.0
+
+
+def test_tilt_gate_skips_decisions_while_level():
+    """A level leader decides nothing (session 13's relocated leader, level, raised all four feet
+    to the limit); a tilted one runs Algorithm 1; tilt_gate <= 0 is the paper's rule."""
+    cfg = LevellingConfig(start_time=0.0, still_speed=0.0, tilt_gate=0.5)
+    load = jnp.full(4, 10.0)  # in the raise band
+    level = levelling_step(cfg, HZ, init_levelling(cfg), load, 0.0, np.radians(0.4))
+    tilted = levelling_step(cfg, HZ, init_levelling(cfg), load, 0.0, np.radians(0.6))
+    off = dataclasses.replace(cfg, tilt_gate=0.0)
+    literal = levelling_step(off, HZ, init_levelling(off), load, 0.0, 0.0)
+    assert [float(level.x[0]), float(tilted.x[0]), float(literal.x[0])] == [0.0, 10.0, 10.0]
+
+
+def test_foot_lift_in_metres():
+    """Set-points are segments (100 = 10 cm); evaluation records and plots them as lifts in m."""
+    np.testing.assert_allclose(foot_lift(LevellingConfig(), jnp.array([0.0, 55.0, 100.0])), [0.0, 0.055, 0.10])

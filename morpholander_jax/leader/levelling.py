@@ -11,6 +11,7 @@ ticks are selected with `jnp.where`, never with Python branches.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -29,6 +30,11 @@ class LevellingConfig:
     # load transients after a 1 cm raise still land other legs in the raise band). <= 0: off,
     # the literal Algorithm 1.
     still_speed: float = 0.02
+    # Decide only while the base tilts more than this (deg); <= 0: off. Also an addition: a level
+    # leader stands at about 4 % load a leg, next to the raise band's 5 %, and in MJX small load
+    # differences (yaw, contact points) put all four legs in the band at once, so a level leader
+    # raised every foot to the limit and sank 13 cm (12 of 16 relocated trials, session 13).
+    tilt_gate: float = 0.5
     sample_period: float = 0.05  # s (paper: load read every 0.05 s)
     window: float = 0.15  # s (paper: averaged over the last 0.15 s)
     raise_band: tuple[float, float] = (5.0, 15.0)  # % of stall torque
@@ -92,13 +98,15 @@ def update_setpoint(cfg: LevellingConfig, x: jax.Array, load: jax.Array) -> jax.
 
 
 def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState, load: jax.Array,
-                   speed=0.0) -> LevellingState:
+                   speed=0.0, tilt=math.inf) -> LevellingState:
     """Advance one physics tick; on sampling ticks record `load` [4] and apply Algorithm 1.
 
     Decisions start `start_time` after reset and, when `still_speed` > 0, are skipped while
-    `speed` (the largest base or leg velocity) exceeds it; loads are recorded from the first tick.
+    `speed` (the largest base or leg velocity) exceeds it, and, when `tilt_gate` > 0, while the
+    base's `tilt` (rad) is at most tilt_gate; loads are recorded from the first tick.
     """
     still = (cfg.still_speed <= 0) | (speed < cfg.still_speed)
+    tilted = (cfg.tilt_gate <= 0) | (tilt > math.radians(cfg.tilt_gate))
     sample_ticks = cfg.sample_ticks(physics_hz)
     active = state.tick >= round(cfg.start_time * physics_hz)
     sample = (state.tick % sample_ticks) == 0
@@ -107,7 +115,7 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     # Average only the samples taken so far, so the first decisions see real loads, not zeros.
     mask = jnp.arange(samples.shape[1]) >= samples.shape[1] - filled
     mean = jnp.sum(jnp.where(mask, samples, 0.0), axis=1) / filled
-    x = jnp.where(sample & active & still & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
+    x = jnp.where(sample & active & still & tilted & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
     return LevellingState(x=x, samples=samples, tick=state.tick + 1)
 
 

@@ -246,7 +246,8 @@ class Team:
         load = shoulder_load(data.actuator_force[ix.leg_act[:, 0]], self.stall_torque)
         a = ix.leader_qvel
         speed = jnp.maximum(jnp.max(jnp.abs(data.qvel[a:a + 6])), jnp.max(jnp.abs(data.qvel[ix.leg_qvel])))
-        level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load, speed)
+        level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load, speed,
+                               quat_tilt(self.leader_quat(data)))
         ctrl = data.ctrl.at[ix.follower_act].set(thrust)
         ctrl = ctrl.at[ix.leg_act].set(leg_targets(cfg.levelling, self.legs, level.x))
         data = data.replace(ctrl=ctrl)
