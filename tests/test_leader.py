@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from morpholander_jax.leader import LegGeometry, leg_fk, leg_ik
-from morpholander_jax.leader.levelling import (LevellingConfig, foot_lift, init_levelling, leg_targets, levelling_step,
-                                               shoulder_load, update_setpoint)
+from morpholander_jax.leader.levelling import (LevellingConfig, foot_lift, init_levelling, leg_targets,
+                                               levelling_step, shoulder_load, update_setpoint)
 from morpholander_jax.sim import scene
 
 CFG = LevellingConfig(start_time=0.0)

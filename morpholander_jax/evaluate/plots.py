@@ -91,14 +91,16 @@ def levelling_trial(leader_tilt: np.ndarray) -> int:
 
 
 def levelling(tr: Trajectories, name: str, out: pathlib.Path, trial: int | None = None) -> pathlib.Path:
-    """The leader's base tilt and its four leg set-points over time (the paper's levelling figure),
+    """The leader's base tilt and its four feet's lift set-points over time (the paper's levelling figure),
     for `trial`, by default the one with the largest tilt."""
-    auto = trial is None
-    trial = levelling_trial(tr.leader_tilt) if auto else trial
+    label = f"trial {trial}"
+    if trial is None:
+        trial = levelling_trial(tr.leader_tilt)
+        label = f"trial {trial} (the most tilted)"
     t = np.arange(tr.shape[1]) * tr.dt
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
     a1.plot(t, np.degrees(tr.leader_tilt[trial]))
-    a1.set(ylabel="base tilt (deg)", title=f"{name}: leader levelling, trial {trial}" + (" (the most tilted)" if auto else ""))
+    a1.set(ylabel="base tilt (deg)", title=f"{name}: leader levelling, {label}")
     for leg in range(tr.leg_x.shape[-1]):
         a2.plot(t, 1000 * tr.leg_x[trial, :, leg], label=f"leg {leg}")
     a2.set(xlabel="time (s)", ylabel="foot lift set-point (mm)")
