@@ -1,5 +1,6 @@
 """The landing environment: jit, shapes and finiteness per scenario, reward terms by hand,
 per-world terrains, fresh resets and blow-up containment."""
+import dataclasses
 import functools
 
 import jax
@@ -70,13 +71,22 @@ def test_reward_terms_by_hand():
     np.testing.assert_allclose(crash["crashed"], -50.0 - 7 * (0.5 + 0.03), rtol=1e-6)  # as if frozen 7 steps
     done = reward_terms(cfg, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
     np.testing.assert_allclose(done["landed"], 10.0 + 7 * 2.0 * 2, rtol=1e-6)  # xi for the 7 steps left
+    at_rest = dataclasses.replace(cfg, finish_at_rest=True)
+    done = reward_terms(at_rest, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
+    # the 7 steps left at rest where each landed: the first 50 cm off (no xi), the second 3 cm
+    np.testing.assert_allclose(done["landed"], 10.0 + 7 * (-0.5 + 2.0 - 0.03), rtol=1e-6)
 
 
 
 def test_reward_basis_recombines_to_any_weights():
     """The sweep's batched reward weights: sum_k w_k basis_k equals the reward computed with w."""
-    cfg = RewardConfig()
-    other = RewardConfig(distance=2.0, alpha=0.05, beta=0.3, gamma=0.0, xi=3.0, landed=1.0, crashed=7.0)
+    for finish_at_rest in (False, True):
+        _recombines(RewardConfig(finish_at_rest=finish_at_rest),
+                    RewardConfig(distance=2.0, alpha=0.05, beta=0.3, gamma=0.0, xi=3.0, landed=1.0, crashed=7.0,
+                                 finish_at_rest=finish_at_rest))
+
+
+def _recombines(cfg, other):
     delta = jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
                        [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
     action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])

@@ -86,14 +86,19 @@ class RewardConfig:
     xi_radius: float = 0.05  # m
     landed: float = 10.0
     crashed: float = 50.0
+    # When every follower has landed, the steps left to the time limit pay flat xi (False), or
+    # (True) what each follower would earn at rest where it landed: xi if within xi_radius, minus
+    # its distance cost, so an episode's end pays for landing precision.
+    finish_at_rest: bool = False
 
     def validate(self):
         for f in dataclasses.fields(self):
-            require(getattr(self, f.name) >= 0, f.name, f"must be >= 0, got {getattr(self, f.name)}")
+            if f.name != "finish_at_rest":
+                require(getattr(self, f.name) >= 0, f.name, f"must be >= 0, got {getattr(self, f.name)}")
         require(self.xi_radius > 0, "xi_radius", "must be > 0")
 
 
-# The weights of RewardConfig (every term is linear in them; xi_radius, a threshold, is not one).
+# The weights of RewardConfig (every term is linear in them; xi_radius and finish_at_rest are not).
 REWARD_WEIGHTS = ("distance", "alpha", "beta", "gamma", "xi", "landed", "crashed")
 
 

@@ -6,11 +6,12 @@ follower down, the episode ends) as 0/1 floats, remaining [] policy steps left t
 
 The per-step reward is negative far from the pads, so an episode's end must not pay by itself:
 a crash costs `crashed` plus the distance cost of the remaining steps as if the followers stayed
-where they crashed, and finishing early earns the xi bonus of the remaining steps.
+where they crashed, and finishing early earns the xi bonus of the remaining steps (with
+`finish_at_rest`, what each follower would earn at rest where it landed, so precision pays).
 Each term returns [F] (already weighted and signed); `reward_terms` returns them by name, and the
 environment logs every one as `reward/<name>` summed over followers.
 
-Every term is linear in the weights of WEIGHTS (xi_radius, a threshold, is not a weight), so the
+Every term is linear in the weights of WEIGHTS (xi_radius and finish_at_rest are not weights), so the
 reward under any weights w is sum_k w_k * basis_k with `reward_basis` (each weight alone at 1).
 The environment records the basis, and a sweep trains members with different weights on one
 batch of worlds by recombining it (envs/wrappers.py, `Reweighted`).
@@ -52,7 +53,12 @@ def proximity(cfg: RewardConfig, delta, action, landed_now, crashed, finished, r
 
 
 def landed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
-    return cfg.landed * landed_now + finished * remaining * cfg.xi
+    if cfg.finish_at_rest:  # static: chosen when the step is traced
+        per_step = (proximity(cfg, delta, action, landed_now, crashed, finished, remaining)
+                    - cfg.distance * _norm(delta[:, 0:3]))
+    else:
+        per_step = cfg.xi
+    return cfg.landed * landed_now + finished * remaining * per_step
 
 
 def crashed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
