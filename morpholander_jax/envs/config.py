@@ -92,9 +92,8 @@ class RewardConfig:
     finish_at_rest: bool = False
 
     def validate(self):
-        for f in dataclasses.fields(self):
-            if f.name != "finish_at_rest":
-                require(getattr(self, f.name) >= 0, f.name, f"must be >= 0, got {getattr(self, f.name)}")
+        for name in REWARD_WEIGHTS:
+            require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         require(self.xi_radius > 0, "xi_radius", "must be > 0")
 
 

@@ -54,8 +54,8 @@ def proximity(cfg: RewardConfig, delta, action, landed_now, crashed, finished, r
 
 def landed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
     if cfg.finish_at_rest:  # static: chosen when the step is traced
-        per_step = (proximity(cfg, delta, action, landed_now, crashed, finished, remaining)
-                    - cfg.distance * _norm(delta[:, 0:3]))
+        args = (cfg, delta, action, landed_now, crashed, finished, remaining)
+        per_step = proximity(*args) + distance(*args)
     else:
         per_step = cfg.xi
     return cfg.landed * landed_now + finished * remaining * per_step
