@@ -62,7 +62,8 @@ def landed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, rema
 
 
 def crashed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
-    return -crashed * (cfg.crashed / delta.shape[0] + remaining * cfg.distance * _norm(delta[:, 0:3]))
+    at_rest = distance(cfg, delta, action, landed_now, crashed, finished, remaining)
+    return -crashed * (cfg.crashed / delta.shape[0] - remaining * at_rest)
 
 
 TERMS = {f.__name__: f for f in (distance, velocity, acceleration, effort, proximity, landed, crashed)}
@@ -72,7 +73,6 @@ def reward_terms(cfg: RewardConfig, delta, action, landed_now, crashed, finished
     """Every term summed over followers: name -> scalar."""
     return {name: jnp.sum(fn(cfg, delta, action, landed_now, crashed, finished, remaining))
             for name, fn in TERMS.items()}
-
 
 
 def weights_of(cfg: RewardConfig) -> dict[str, float]:
