@@ -40,7 +40,7 @@ def test_scenario_steps_finite(scenario, stage):
         return st.obs["state"], jax.lax.scan(body, st, acts)
 
     start, (final, (obs, rew, done)) = jax.jit(rollout)(jax.random.PRNGKey(0))
-    assert obs.shape == (12, W, F * 9) and final.obs["privileged_state"].shape == (W, F * 15 + 2)
+    assert obs.shape == (12, W, F * 9) and final.obs["privileged_state"].shape == (W, F * 15 + 6)
     assert rew.shape == (12, W) and done.shape == (12, W)
     for leaf in jax.tree.leaves((obs, rew, final.obs, final.pipeline_state.data.qpos)):
         assert np.all(np.isfinite(leaf))

@@ -58,7 +58,10 @@ def test_touchdowns_and_metrics_by_hand():
     assert m["per_trial"]["landing_shift_cm"][1][1] is None
     # trial 0: both hover 0.2 m apart horizontally at first; the minimum is after both are down
     down = np.linalg.norm([0.01 - 0.0, 0.1 - (-0.1 - 0.02)])
-    assert m["per_trial"]["min_inter_drone_cm"][0] == pytest.approx(100 * min(0.2, down))
+    assert m["per_trial"]["inter_drone_min_cm"][0] == pytest.approx(100 * min(0.2, down))
+    per_trial = m["per_trial"]["inter_drone_min_cm"]
+    assert o["inter_drone_min_cm"] == pytest.approx(min(per_trial))
+    assert o["inter_drone_trial_min_mean_cm"] == pytest.approx(np.mean(per_trial))
 
 
 def test_hover_and_short_rests_do_not_count():

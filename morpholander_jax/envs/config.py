@@ -11,7 +11,8 @@ import math
 from morpholander_jax.config import require
 from morpholander_jax.system import SystemConfig
 
-SCENARIOS = ("even", "uneven", "relocated")
+SCENARIOS = ("even", "uneven", "relocated")  # the paper's three experiments, in this order (ids 0, 1, 2)
+MIX = "mix"  # task.scenario: every scenario in one batch of worlds (TaskConfig)
 STAGES = ("hold", "land")
 
 
@@ -24,6 +25,8 @@ class TaskConfig:
     uneven: the same on random terrain, the leader levelled by Algorithm 1 during the episode.
     relocated: followers start on the pads, hover `hover_height` above them while the leader glides
       `relocate_distance` to a new position and halts, then land.
+    mix: all three in one batch: every third world has rough terrain and runs `uneven`, the other
+      worlds are flat and draw `even` or `relocated` (equal odds) at each episode's reset.
     Stage `hold` (curriculum stage 1): start within `hold_radius` of the hover point above the
     assigned pad and hold it; `land` (stage 2): the scenario above, the target is the pad.
     """
@@ -45,7 +48,6 @@ class TaskConfig:
     relocate_s: float = 2.0  # s of gliding
     relocate_lift: float = 0.05  # m, foot clearance while gliding
     descend_after: float = 0.5  # s after the leader halts before the target drops to the pad
-    land_radius: float = 0.05  # m, horizontal distance to the pad centre that counts as on target
     land_height: float = 0.01  # m, |dz| to the resting point that counts as down
     land_speed: float = 0.05  # m/s, resting
     land_hold_s: float = 0.5  # s resting on the pad that ends a follower's landing
@@ -55,7 +57,8 @@ class TaskConfig:
     bounds_z: float = 2.5  # m above the leader's start
 
     def validate(self):
-        require(self.scenario in SCENARIOS, "scenario", f"must be one of {SCENARIOS}, got {self.scenario!r}")
+        require(self.scenario in SCENARIOS + (MIX,), "scenario",
+                f"must be one of {SCENARIOS + (MIX,)}, got {self.scenario!r}")
         require(self.stage in STAGES, "stage", f"must be one of {STAGES}, got {self.stage!r}")
         require(self.policy_hz > 0, "policy_hz", f"must be > 0, got {self.policy_hz}")
         require(self.episode_s > 0, "episode_s", f"must be > 0, got {self.episode_s}")
@@ -64,7 +67,7 @@ class TaskConfig:
                      "hold_radius", "relocate_distance", "relocate_at", "relocate_s", "relocate_lift",
                      "descend_after", "leader_yaw_range"):
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
-        for name in ("land_radius", "land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
+        for name in ("land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
                      "bounds_xy", "bounds_z"):
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
         require(0.5 * self.start_distance + self.start_jitter + 0.5 * self.start_separation < self.bounds_xy,
@@ -73,7 +76,8 @@ class TaskConfig:
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed.
+    """The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed, plus a
+    precision term that keeps paying down to millimetres: precision * exp(-e_d / precision_radius).
 
     `landed` and `crashed` are one-off terms at a follower's landing and at a crash (see
     envs/rewards.py for the terminal values that keep an early end from paying).
@@ -84,21 +88,24 @@ class RewardConfig:
     gamma: float = 0.05  # e_u
     xi: float = 1.0  # bonus per step while e_d < xi_radius
     xi_radius: float = 0.05  # m
+    precision: float = 0.0  # peak of the precision term, paid at e_d = 0
+    precision_radius: float = 0.01  # m, e-folding distance of the precision term
     landed: float = 10.0
     crashed: float = 50.0
     # When every follower has landed, the steps left to the time limit pay flat xi (False), or
-    # (True) what each follower would earn at rest where it landed: xi if within xi_radius, minus
-    # its distance cost, so an episode's end pays for landing precision.
+    # (True) what each follower would earn at rest where it landed: xi if within xi_radius, its
+    # precision term, minus its distance cost, so an episode's end pays for landing precision.
     finish_at_rest: bool = False
 
     def validate(self):
         for name in REWARD_WEIGHTS:
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         require(self.xi_radius > 0, "xi_radius", "must be > 0")
+        require(self.precision_radius > 0, "precision_radius", "must be > 0")
 
 
-# The weights of RewardConfig (every term is linear in them; xi_radius and finish_at_rest are not).
-REWARD_WEIGHTS = ("distance", "alpha", "beta", "gamma", "xi", "landed", "crashed")
+# The weights of RewardConfig (every term is linear in them; the radii and finish_at_rest are not).
+REWARD_WEIGHTS = ("distance", "alpha", "beta", "gamma", "xi", "precision", "landed", "crashed")
 
 
 @dataclasses.dataclass(frozen=True)

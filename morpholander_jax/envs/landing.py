@@ -7,7 +7,7 @@ velocity and acceleration of its landing point minus its own (9 values). The lan
 assigned pad's centre lifted by the follower's half height (where its centre rests when down),
 raised by `hover_height` while the scenario asks for a hover.
 
-Shapes: obs['state'] [F * 9] (followers major), obs['privileged_state'] [F * 15 + 2],
+Shapes: obs['state'] [F * 9] (followers major), obs['privileged_state'] [F * 15 + 6],
 action [F * 3] in [-1, 1] (scaled by task.action_max), reward and done [].
 
 The model is `self.sys`; brax's domain-randomization wrapper swaps it for each world's model
@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from morpholander_jax.config import validate
 from morpholander_jax.envs import scenarios
-from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.envs.config import SCENARIOS, EnvConfig
 from morpholander_jax.envs.rewards import TERMS, WEIGHTS, reward_basis, reward_terms
 from morpholander_jax.sim import terrain
 from morpholander_jax.system import Team
@@ -53,14 +53,14 @@ class LandingEnv(Env):
         self.policy_dt = 1.0 / cfg.task.policy_hz
         self.rest_z = self.team.hull_half_height
         self.pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
-        self.hover_at = scenarios.hover_schedule(cfg)  # tick -> 1.0 while the target is the hover point
+        self.hover_at = scenarios.hover_schedule(cfg)  # (tick, scenario) -> 1.0 while the target is the hover point
         self._drive = scenarios.glide_drive(cfg, self.team)
 
     # --- brax Env interface ----------------------------------------------------------------
     @property
     def observation_size(self):
         F = self.n_followers
-        return {"state": (F * 9,), "privileged_state": (F * 15 + 2,)}
+        return {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
 
     @property
     def action_size(self) -> int:
@@ -99,31 +99,36 @@ class LandingEnv(Env):
         true_delta = jnp.concatenate([tp - p, tv - v, ta - a], axis=-1)
         return delta, true_delta, (tp, tv), s
 
-    def _privileged(self, true_delta, s, heights, landed, data, frac):
-        """The critic's view [F * 15 + 2]: noiseless Delta s, attitude, terrain clearance and landed
-        flag of every follower, the leader's tilt and the episode's elapsed fraction."""
+    def _privileged(self, true_delta, s, heights, landed, data, frac, scenario, hover):
+        """The critic's view [F * 15 + 6]: noiseless Delta s, attitude, terrain clearance and landed
+        flag of every follower, the leader's tilt, the episode's elapsed fraction, its scenario
+        (one-hot [3]) and whether the target is the hover point."""
         sx, sy, _, _ = self.team.hfield_size
         clearance = s.pos[:, 2] - terrain.height_at(heights, s.pos[:, :2], sx, sy)
         extra = jnp.concatenate([s.quat, clearance[:, None], landed[:, None].astype(jnp.float32)], axis=-1)
         tilt = quat_tilt(self.team.leader_quat(data))
-        return jnp.concatenate([true_delta.reshape(-1), extra.reshape(-1), jnp.stack([tilt, jnp.asarray(frac, jnp.float32)])])
+        episode = jnp.stack([tilt, jnp.asarray(frac, jnp.float32), hover])
+        return jnp.concatenate([true_delta.reshape(-1), extra.reshape(-1), episode,
+                                jax.nn.one_hot(scenario, len(SCENARIOS))])
 
     # --- reset -----------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
         model = self.sys
         heights = self.team.heights_of(model)
-        k_start, k_obs, k_next = jax.random.split(rng, 3)
-        start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights)
+        k_start, k_obs, k_next, k_scenario = jax.random.split(rng, 4)
+        scenario = scenarios.draw_scenario(self.cfg, heights, k_scenario)
+        start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights, scenario)
         ts = self.team.init(model, heights, start.follower_pos, start.leader_xy, start.leader_yaw,
                             follower_yaw=start.follower_yaw, hover=start.hover,
                             key=jax.random.fold_in(rng, 7))  # the episode's wind (system.aero)
         F = self.n_followers
-        hover = self.hover_at(jnp.zeros((), jnp.int32))
+        hover = self.hover_at(jnp.zeros((), jnp.int32), scenario)
         tgt = self.landing_points(ts.data, hover)
         vel = self.team.sensors(ts.data).vel
         info = {
             "rng": k_next,
             "tick": jnp.zeros((), jnp.int32),
+            "scenario": scenario,
             "prev_target": tgt,
             "prev_target_vel": jnp.zeros((F, 3)),
             "prev_vel": vel,
@@ -135,7 +140,8 @@ class LandingEnv(Env):
         }
         delta, true_delta, _, s = self._observe(ts.data, info, hover, k_obs)
         obs = {"state": delta.reshape(-1),
-               "privileged_state": self._privileged(true_delta, s, heights, info["landed"], ts.data, 0.0)}
+               "privileged_state": self._privileged(true_delta, s, heights, info["landed"], ts.data, 0.0, scenario,
+                                                    hover)}
         metrics = {f"reward/{name}": jnp.zeros(()) for name in TERMS}
         metrics.update({name: jnp.zeros(()) for name in self.episode_metric_names()})
         return State(pipeline_state=ts, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics,
@@ -147,12 +153,12 @@ class LandingEnv(Env):
         return ("landed_fraction", "success", "crash", "blowup", "landing_error_cm", "time_to_land_s")
 
     # --- step ------------------------------------------------------------------------------
-    def _physics(self, model, ts: TeamState, tick, vel_sp, glide_start, glide_goal):
+    def _physics(self, model, ts: TeamState, tick, vel_sp, glide_start, glide_goal, scenario):
         """`substeps` physics ticks at fixed set-points vel_sp [F, 3]; the leader glide (relocated
-        scenario only) overrides its base pose before each tick."""
+        episodes only) overrides its base pose before each tick."""
         def body(carry, _):
             ts, tick = carry
-            ts = self._drive(ts, tick, glide_start, glide_goal)
+            ts = self._drive(ts, tick, glide_start, glide_goal, scenario)
             return (self.team.step(model, ts, vel_sp), tick + 1), None
 
         (ts, tick), _ = jax.lax.scan(body, (ts, tick), None, length=self.cfg.substeps)
@@ -167,21 +173,22 @@ class LandingEnv(Env):
         info = dict(state.info)
         vel_sp = jnp.clip(action.reshape(F, 3), -1.0, 1.0) * task.action_max
 
+        scenario = info["scenario"]
         ts, tick = self._physics(model, state.pipeline_state, info["tick"], vel_sp, info["glide_start"],
-                                 info["glide_goal"])
+                                 info["glide_goal"], scenario)
 
         # A physics blow-up ends this world's episode and keeps its last finite state.
         ok = _finite((ts.data.qpos, ts.data.qvel, ts.data.act))
         ts = jax.tree.map(lambda new, old: jnp.where(ok, new, old), ts, state.pipeline_state)
 
         key, k_obs = jax.random.split(info["rng"])
-        hover = self.hover_at(tick)
+        hover = self.hover_at(tick, scenario)
         delta, true_delta, (tp, tv), s = self._observe(ts.data, info, hover, k_obs)
 
-        # Landing: resting on the assigned pad (within its half width, down, slow) for land_hold_s.
+        # Landing: resting on the assigned pad for land_hold_s.
         horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
-        resting = ((horiz < self.pad_half) & (jnp.abs(s.pos[:, 2] - tp[:, 2]) < task.land_height)
-                   & (jnp.linalg.norm(s.vel, axis=-1) < task.land_speed) & (hover == 0))
+        resting = scenarios.resting(horiz, s.pos[:, 2] - tp[:, 2], jnp.linalg.norm(s.vel, axis=-1), hover,
+                                    self.pad_half, task.land_height, task.land_speed)
         rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
         hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)
         landed = info["landed"] | (rest_ticks >= hold_ticks)
@@ -216,7 +223,7 @@ class LandingEnv(Env):
         )
         frac = tick / (cfg.episode_steps * cfg.substeps)
         obs = {"state": jnp.where(ok, delta, 0.0).reshape(-1),
-               "privileged_state": self._privileged(true_delta, s, heights, landed, ts.data, frac)}
+               "privileged_state": self._privileged(true_delta, s, heights, landed, ts.data, frac, scenario, hover)}
         obs = jax.tree.map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), obs)
         return state.replace(pipeline_state=ts, obs=obs, reward=reward, done=done.astype(jnp.float32),
                              metrics=metrics, info=info)

@@ -8,10 +8,11 @@ The per-step reward is negative far from the pads, so an episode's end must not 
 a crash costs `crashed` plus the distance cost of the remaining steps as if the followers stayed
 where they crashed, and finishing early earns the xi bonus of the remaining steps (with
 `finish_at_rest`, what each follower would earn at rest where it landed, so precision pays).
+`precision` rises steeply towards the target (e-folding `precision_radius`, 1 cm by default).
 Each term returns [F] (already weighted and signed); `reward_terms` returns them by name, and the
 environment logs every one as `reward/<name>` summed over followers.
 
-Every term is linear in the weights of WEIGHTS (xi_radius and finish_at_rest are not weights), so the
+Every term is linear in the weights of WEIGHTS (the radii and finish_at_rest are not weights), so the
 reward under any weights w is sum_k w_k * basis_k with `reward_basis` (each weight alone at 1).
 The environment records the basis, and a sweep trains members with different weights on one
 batch of worlds by recombining it (envs/wrappers.py, `Reweighted`).
@@ -52,10 +53,16 @@ def proximity(cfg: RewardConfig, delta, action, landed_now, crashed, finished, r
     return cfg.xi * (_norm(delta[:, 0:3]) < cfg.xi_radius).astype(jnp.float32)
 
 
+def precision(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
+    """precision * exp(-e_d / precision_radius): steepest at the target, so that millimetres pay
+    where xi is flat (inside xi_radius) and the distance cost hardly differs."""
+    return cfg.precision * jnp.exp(-_norm(delta[:, 0:3]) / cfg.precision_radius)
+
+
 def landed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining):
     if cfg.finish_at_rest:  # static: chosen when the step is traced
         args = (cfg, delta, action, landed_now, crashed, finished, remaining)
-        per_step = proximity(*args) + distance(*args)
+        per_step = proximity(*args) + precision(*args) + distance(*args)
     else:
         per_step = cfg.xi
     return cfg.landed * landed_now + finished * remaining * per_step
@@ -66,7 +73,7 @@ def crashed(cfg: RewardConfig, delta, action, landed_now, crashed, finished, rem
     return -crashed * (cfg.crashed / delta.shape[0] - remaining * at_rest)
 
 
-TERMS = {f.__name__: f for f in (distance, velocity, acceleration, effort, proximity, landed, crashed)}
+TERMS = {f.__name__: f for f in (distance, velocity, acceleration, effort, proximity, precision, landed, crashed)}
 
 
 def reward_terms(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining) -> dict[str, jax.Array]:
@@ -80,7 +87,7 @@ def weights_of(cfg: RewardConfig) -> dict[str, float]:
 
 
 def reward_basis(cfg: RewardConfig, delta, action, landed_now, crashed, finished, remaining) -> dict[str, jax.Array]:
-    """Weight name -> [] reward with that weight 1 and every other weight 0 (xi_radius kept)."""
+    """Weight name -> [] reward with that weight 1 and every other weight 0 (radii kept)."""
     zero = dataclasses.replace(cfg, **{w: 0.0 for w in WEIGHTS})
     return {w: sum(reward_terms(dataclasses.replace(zero, **{w: 1.0}), delta, action, landed_now, crashed,
                                 finished, remaining).values()) for w in WEIGHTS}

@@ -1,5 +1,8 @@
-"""Scenario pieces of the landing task: start states, the hover schedule, the leader's glide
-(relocated scenario) and crash detection. Each factory branches on the config once, at
+"""Scenario pieces of the landing task: the episode's scenario, start states, the hover
+schedule, the leader's glide (relocated scenario), the landing rule and crash detection.
+
+An episode's scenario is an int in the state (`SCENARIO_ID`): a constant for a fixed
+`task.scenario`, drawn at reset for `mix`. Each factory branches on the config once, at
 construction; the returned functions are pure and jittable.
 """
 from __future__ import annotations
@@ -11,10 +14,45 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.envs.config import MIX, SCENARIOS, EnvConfig
 from morpholander_jax.sim import terrain
 from morpholander_jax.system import Team
 from morpholander_jax.system.team import TeamState, quat_tilt
+
+
+SCENARIO_ID = {name: i for i, name in enumerate(SCENARIOS)}
+EVEN, UNEVEN, RELOCATED = (SCENARIO_ID[n] for n in ("even", "uneven", "relocated"))
+
+
+def rough_worlds(cfg: EnvConfig, n_worlds: int) -> np.ndarray:
+    """[n_worlds] bool: the worlds that get rough terrain (all for `uneven`, every third for `mix`)."""
+    scenario = cfg.task.scenario
+    if scenario == MIX:
+        return np.arange(n_worlds) % 3 == UNEVEN
+    return np.full(n_worlds, scenario == "uneven")
+
+
+def draw_scenario(cfg: EnvConfig, heights: jax.Array, key: jax.Array) -> jax.Array:
+    """[] int32 scenario id of an episode: the configured one, or for `mix` uneven on a rough
+    world and even or relocated (equal odds) on a flat one."""
+    scenario = cfg.task.scenario
+    if scenario != MIX:
+        return jnp.asarray(SCENARIO_ID[scenario], jnp.int32)
+    flat = jnp.where(jax.random.bernoulli(key), RELOCATED, EVEN)
+    return jnp.where(jnp.any(heights != 0.0), UNEVEN, flat).astype(jnp.int32)
+
+
+def may_relocate(cfg: EnvConfig) -> bool:
+    return cfg.task.scenario in ("relocated", MIX)
+
+
+def resting(horiz, dz, speed, hover, pad_half: float, land_height: float, land_speed: float):
+    """The landing rule, for jnp or numpy arrays of one shape (the env and the evaluation
+    metrics share it): resting on the assigned pad, i.e. horizontally within its half width,
+    within land_height (task.land_height) of the resting height, slower than land_speed, while
+    the task no longer asks for a hover. A follower has landed once it rests for
+    task.land_hold_s (training) or the protocol's rest_s (evaluation)."""
+    return (horiz < pad_half) & (abs(dz) < land_height) & (speed < land_speed) & (hover < 0.5)
 
 
 @struct.dataclass
@@ -59,7 +97,7 @@ def pads_at(team: Team, pose: jax.Array) -> jax.Array:
 
 
 def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.Array,
-                 heights: jax.Array) -> Start:
+                 heights: jax.Array, scenario: jax.Array) -> Start:
     task = cfg.task
     F = len(assigned_pad)
     k_leader, k_yaw, k_fol, k_fyaw, k_goal = jax.random.split(key, 5)
@@ -74,14 +112,13 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     if task.stage == "hold":
         follower_pos = landing + jnp.array([0.0, 0.0, task.hover_height]) + _ball(k_fol, task.hold_radius, (F,))
         hover = jnp.array(True)
-    elif task.scenario == "relocated":
-        follower_pos = landing + jnp.array([0.0, 0.0, 0.001])
-        hover = jnp.array(False)
     else:
         side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
         nominal = np.stack([np.full(F, 0.5 * task.start_distance), side, np.zeros(F)], axis=-1)
         jitter = jnp.concatenate([_disc(k_fol, task.start_jitter, (F,)), jnp.zeros((F, 1))], axis=-1)
-        follower_pos = jnp.asarray(nominal) + jitter
+        on_ground = jnp.asarray(nominal) + jitter
+        on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
+        follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
         hover = jnp.array(False)
 
     angle = jax.random.uniform(k_goal, (), minval=-math.pi, maxval=math.pi)
@@ -92,33 +129,35 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
 
 
 def hover_schedule(cfg: EnvConfig):
-    """tick -> 1.0 while each follower's target is the hover point above its pad, else 0.0."""
+    """(tick, scenario id) -> [] 1.0 while each follower's target is the hover point above its
+    pad, else 0.0."""
     task, hz = cfg.task, cfg.system.physics_hz
     if task.stage == "hold":
-        return lambda tick: jnp.ones(())
-    if task.scenario == "relocated":
+        return lambda tick, scenario: jnp.ones(())
+    if may_relocate(cfg):
         until = round((task.relocate_at + task.relocate_s + task.descend_after) * hz)
-        return lambda tick: (tick < until).astype(jnp.float32)
-    return lambda tick: jnp.zeros(())
+        return lambda tick, scenario: ((tick < until) & (scenario == RELOCATED)).astype(jnp.float32)
+    return lambda tick, scenario: jnp.zeros(())
 
 
 def glide_drive(cfg: EnvConfig, team: Team):
-    """(state, tick, start [4], goal [3]) -> state with the leader's base on its glide path.
+    """(state, tick, start [4], goal [3], scenario id) -> state with the leader's base on its
+    glide path.
 
-    Relocated scenario only: from relocate_at for relocate_s the base moves on a raised-cosine
+    Relocated episodes only: from relocate_at for relocate_s the base moves on a raised-cosine
     path (zero velocity at both ends), lifted by relocate_lift * sin^2 so the feet clear the
-    ground, yaw held; outside that window the leader is left to the physics. Other scenarios get
-    the identity.
+    ground, yaw held; outside that window the leader is left to the physics. A config that never
+    relocates gets the identity.
     """
     task, hz = cfg.task, cfg.system.physics_hz
-    if task.scenario != "relocated":
-        return lambda ts, tick, start, goal: ts
+    if not may_relocate(cfg):
+        return lambda ts, tick, start, goal, scenario: ts
     a, v = team.index.leader_qpos, team.index.leader_qvel
     T = task.relocate_s
 
-    def drive(ts: TeamState, tick, start, goal) -> TeamState:
+    def drive(ts: TeamState, tick, start, goal, scenario) -> TeamState:
         tau = (tick / hz - task.relocate_at) / T
-        active = (tau >= 0.0) & (tau <= 1.0)
+        active = (tau >= 0.0) & (tau <= 1.0) & (scenario == RELOCATED)
         tau = jnp.clip(tau, 0.0, 1.0)
         s = 0.5 * (1.0 - jnp.cos(math.pi * tau))
         ds = 0.5 * math.pi / T * jnp.sin(math.pi * tau)
@@ -135,9 +174,23 @@ def glide_drive(cfg: EnvConfig, team: Team):
     return drive
 
 
+def collided(team: Team, pos: jax.Array) -> jax.Array:
+    """[] bool: two followers' hulls overlap. Each hull is the upright cylinder that bounds the
+    drone (radius team.hull_radius, the rotor tips; half height team.hull_half_height); two
+    overlap when their centres are closer than two radii horizontally and two half heights
+    vertically. pos [F, 3]."""
+    F = pos.shape[0]
+    if F < 2:
+        return jnp.zeros((), bool)
+    i, j = np.triu_indices(F, k=1)
+    d = pos[i] - pos[j]
+    near = (jnp.linalg.norm(d[:, :2], axis=-1) < 2 * team.hull_radius) & (jnp.abs(d[:, 2]) < 2 * team.hull_half_height)
+    return jnp.any(near)
+
+
 def crashed(cfg: EnvConfig, team: Team, data, sensors, heights) -> jax.Array:
-    """[] bool: some follower flipped past crash_tilt, left the bounds, or met the terrain faster
-    than crash_speed."""
+    """[] bool: some follower flipped past crash_tilt, left the bounds, met the terrain faster
+    than crash_speed, or two followers collided."""
     task = cfg.task
     sx, sy, _, _ = team.hfield_size
     pos, vel = sensors.pos, sensors.vel
@@ -145,4 +198,4 @@ def crashed(cfg: EnvConfig, team: Team, data, sensors, heights) -> jax.Array:
     hit = (clearance < 0.005) & (jnp.linalg.norm(vel, axis=-1) > task.crash_speed)
     flipped = quat_tilt(sensors.quat) > task.crash_tilt
     out = (jnp.max(jnp.abs(pos[:, :2]), axis=-1) > task.bounds_xy) | (pos[:, 2] > task.bounds_z)
-    return jnp.any(hit | flipped | out)
+    return jnp.any(hit | flipped | out) | collided(team, pos)

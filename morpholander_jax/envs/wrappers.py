@@ -1,7 +1,8 @@
 """Per-world domain randomization and the training wrapper stack for brax.
 
 `randomization_fn(env)` gives brax's `randomization_fn(model, rng) -> (models, in_axes)`: each world
-gets its own terrain (flat for `even` and `relocated`, drawn from system.terrain for `uneven`),
+gets its own terrain (flat for `even` and `relocated`, drawn from system.terrain for `uneven`
+and for every third world of `mix`),
 follower masses (+- randomize.mass) and rotor lags (+- randomize.motor_tau), kept for the run.
 
 Terrains are numbered: terrain `id` is drawn from PRNGKey(id). Training draws even ids only and
@@ -25,6 +26,7 @@ from brax.envs.wrappers.training import DomainRandomizationVmapWrapper, EpisodeW
 
 from morpholander_jax.envs.landing import LandingEnv
 from morpholander_jax.envs.rewards import combine
+from morpholander_jax.envs.scenarios import rough_worlds
 
 
 def training_terrain_id(key: jax.Array) -> jax.Array:
@@ -47,15 +49,14 @@ def randomization_fn(env: LandingEnv, terrain_ids: np.ndarray | None = None) -> 
     team, cfg = env.team, env.cfg
     ix = team.index
     r = cfg.randomize
-    uneven = cfg.task.scenario == "uneven"
     F = ix.n_followers
 
     def randomize(model, rng: jax.Array):
         """rng [W, 2] -> (model with a world axis on the randomized fields, vmap in_axes)."""
-        def one(key, tid):
+        def one(key, tid, rough):
             k_t, k_m, k_tau = jax.random.split(key, 3)
             tid = training_terrain_id(k_t) if terrain_ids is None else tid
-            heights = terrain_of(team, tid) if uneven else jnp.zeros(team.hfield_shape)
+            heights = jnp.where(rough, terrain_of(team, tid), 0.0)
             hfield = team.with_terrain(model, heights).hfield_data
             mass = model.body_mass.at[ix.follower_body].multiply(
                 1.0 + jax.random.uniform(k_m, (F,), minval=-r.mass, maxval=r.mass))
@@ -64,7 +65,7 @@ def randomization_fn(env: LandingEnv, terrain_ids: np.ndarray | None = None) -> 
             return hfield, mass, dynprm
 
         ids = jnp.zeros(rng.shape[0], jnp.int32) if terrain_ids is None else jnp.asarray(terrain_ids)
-        hfield, mass, dynprm = jax.vmap(one)(rng, ids)
+        hfield, mass, dynprm = jax.vmap(one)(rng, ids, jnp.asarray(rough_worlds(cfg, rng.shape[0])))
         batched = model.replace(hfield_data=hfield, body_mass=mass, actuator_dynprm=dynprm)
         axes = jax.tree.map(lambda _: None, model).replace(hfield_data=0, body_mass=0, actuator_dynprm=0)
         return batched, axes

@@ -1,14 +1,17 @@
-"""The paper's landing metrics from recorded trials (numpy only).
+"""The paper's landing metrics from recorded trials (numpy).
 
-A follower is resting at a step when it is within the pad's half width of its assigned pad's
-centre horizontally, within land_height of the resting height, slower than land_speed, and the
-task no longer asks for a hover. Its touchdown is the first step of the first run of resting
+A follower is resting at a step by the env's landing rule (`envs.scenarios.resting`: within the
+pad's half width of its assigned pad's centre horizontally, within land_height of the resting
+height, slower than land_speed, no hover asked). Its touchdown is the first step of the first run of resting
 steps lasting `rest_s`; the trial counts only steps before its first crash or blow-up.
 - landing shift: horizontal distance (cm) from the follower's centre to its pad's centre at the
   end of that rest window (the paper's "landing shift");
 - success: the follower has such a touchdown; time to land: touchdown time from the trial start;
-- crash: the trial crashed (or blew up) before every follower had touched down;
-- inter-drone distance: the minimum distance between follower centres over the trial (cm).
+- crash: the trial crashed (a collision of two followers included) or blew up before every
+  follower had touched down;
+- inter-drone distance: per trial the minimum distance between follower centres (cm); over the
+  trials, their minimum (`inter_drone_min_cm`) and the mean of the per-trial minima
+  (`inter_drone_trial_min_mean_cm`).
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ import math
 
 import numpy as np
 
+from morpholander_jax.envs.scenarios import resting as landing_rule
 from morpholander_jax.evaluate.trajectories import Trajectories
 
 
@@ -26,11 +30,11 @@ def live_mask(tr: Trajectories) -> np.ndarray:
 
 
 def resting(tr: Trajectories) -> np.ndarray:
-    """[W, T, F] bool."""
+    """[W, T, F] bool: the env's landing rule (envs/scenarios.py) at each live step."""
     horiz = np.linalg.norm(tr.pos[..., :2] - tr.pad[..., :2], axis=-1)
-    dz = np.abs(tr.pos[..., 2] - (tr.pad[..., 2] + tr.rest_z))
+    dz = tr.pos[..., 2] - (tr.pad[..., 2] + tr.rest_z)
     speed = np.linalg.norm(tr.vel, axis=-1)
-    ok = (horiz < tr.pad_half) & (dz < tr.land_height) & (speed < tr.land_speed) & (tr.hover[..., None] < 0.5)
+    ok = landing_rule(horiz, dz, speed, tr.hover[..., None], tr.pad_half, tr.land_height, tr.land_speed)
     return ok & live_mask(tr)[..., None]
 
 
@@ -58,8 +62,9 @@ def touchdowns(tr: Trajectories, rest_s: float = 1.0) -> np.ndarray:
 def _stats(x: np.ndarray) -> dict:
     x = np.asarray(x, np.float64)
     if x.size == 0:
-        return {"mean": None, "std": None, "max": None, "n": 0}
-    return {"mean": float(x.mean()), "std": float(x.std()), "max": float(x.max()), "n": int(x.size)}
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    return {"mean": float(x.mean()), "std": float(x.std()), "min": float(x.min()), "max": float(x.max()),
+            "n": int(x.size)}
 
 
 def _listed(x: np.ndarray) -> list:
@@ -92,6 +97,7 @@ def experiment_metrics(tr: Trajectories, rest_s: float = 1.0) -> dict:
     else:
         min_dist_cm = np.full(W, np.nan)
 
+    finite_min = min_dist_cm[np.isfinite(min_dist_cm)]
     per_follower = []
     for f in range(F):
         sel = ok[:, f]
@@ -100,9 +106,10 @@ def experiment_metrics(tr: Trajectories, rest_s: float = 1.0) -> dict:
     overall = {"landing_shift_cm": _stats(shift_cm[ok]), "success_rate": float(ok.mean()),
                "time_to_land_s": _stats(time_s[ok]), "trial_success_rate": float(ok.all(axis=1).mean()),
                "crashes": int(crash_before_landing.sum()), "crash_rate": float(crash_before_landing.mean()),
-               "min_inter_drone_cm": _stats(min_dist_cm[np.isfinite(min_dist_cm)])}
+               "inter_drone_min_cm": _stats(finite_min)["min"],
+               "inter_drone_trial_min_mean_cm": _stats(finite_min)["mean"]}
     return {"trials": W, "followers": F, "rest_s": rest_s, "overall": overall, "per_follower": per_follower,
             "per_trial": {"touchdown_s": _listed(np.where(ok, time_s, np.nan)),
                           "landing_shift_cm": _listed(np.where(ok, shift_cm, np.nan)),
-                          "crashed": crash_before_landing.tolist(), "min_inter_drone_cm": _listed(min_dist_cm),
+                          "crashed": crash_before_landing.tolist(), "inter_drone_min_cm": _listed(min_dist_cm),
                           "terrain_id": np.asarray(tr.terrain_ids).tolist()}}

@@ -5,7 +5,9 @@ results.json keys:
 - `protocol`: trials, seed, rest_s, seconds, overrides (`--set`), terrain ids used;
 - `experiments.<name>`: `experiment_metrics` output: `overall` (landing_shift_cm {mean, std, max, n}
   over landed followers, success_rate over followers, trial_success_rate, time_to_land_s,
-  crashes, crash_rate, min_inter_drone_cm), `per_follower` [F] and `per_trial` lists;
+  crashes, crash_rate (a collision of two followers is a crash), inter_drone_min_cm (the closest
+  two followers came in any trial), inter_drone_trial_min_mean_cm (the mean over trials of each
+  trial's closest)), `per_follower` [F] and `per_trial` lists;
   plus `paper_shift_cm`, the paper's mean landing shift for that experiment;
 - `files`: plots and videos written (a video entry holds the reason where it was skipped).
 """
@@ -23,14 +25,15 @@ def _f(x, digits=2) -> str:
 
 def results_table(results: dict) -> str:
     rows = ["| experiment | paper mean shift (cm) | mean shift (cm) | std (cm) | max (cm) | landed | "
-            "trials all landed | crashes | time to land (s) | min inter-drone (cm) |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "trials all landed | crashes | time to land (s) | closest followers (cm) | mean trial's closest (cm) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in results["experiments"].items():
         o = m["overall"]
         s = o["landing_shift_cm"]
         rows.append(f"| {name} | {_f(m.get('paper_shift_cm'))} | {_f(s['mean'])} | {_f(s['std'])} | {_f(s['max'])} | "
                     f"{s['n']}/{m['trials'] * m['followers']} | {o['trial_success_rate']:.0%} | {o['crashes']}/{m['trials']} | "
-                    f"{_f(o['time_to_land_s']['mean'])} | {_f(o['min_inter_drone_cm']['mean'], 1)} |")
+                    f"{_f(o['time_to_land_s']['mean'])} | {_f(o['inter_drone_min_cm'], 1)} | "
+                    f"{_f(o['inter_drone_trial_min_mean_cm'], 1)} |")
     return "\n".join(rows)
 
 

@@ -122,6 +122,11 @@ class Team:
         self.hfield_size = tuple(float(v) for v in mj.hfield_size[hf])  # sx, sy, elevation, base
         self.follower_actadr = jnp.asarray(mj.actuator_actadr[ix.follower_act])
         self.hull_half_height = float(mj.geom_size[ix.follower_geom[0], 2])
+        # Horizontal radius that bounds a follower's geoms (the rotor discs' tips): each geom's
+        # bounding sphere (geom_rbound) around its offset from the body centre.
+        body = mj.geom_bodyid[ix.follower_geom[0]]
+        own = mj.geom_bodyid == body
+        self.hull_radius = float(np.max(np.linalg.norm(mj.geom_pos[own, :2], axis=-1) + mj.geom_rbound[own]))
         # Base-frame shoulder positions [4, 3] and radial directions [4, 2], for foot placement.
         self._shoulder = np.array(self.legs.shoulder_pos)
         self._radial = np.stack([np.cos(self.legs.leg_yaw), np.sin(self.legs.leg_yaw)], axis=-1)

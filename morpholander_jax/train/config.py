@@ -34,6 +34,7 @@ class PPOConfig:
     deterministic_eval: bool = True
     policy_hidden: tuple[int, ...] = (64, 64)
     value_hidden: tuple[int, ...] = (256, 256)
+    noise_scale: float = 1.0  # multiplies the policy's action std (1: brax's, about 0.69 at the start)
     max_devices_per_host: int = 0  # 0: every local device
 
     def validate(self):
@@ -46,6 +47,7 @@ class PPOConfig:
         require(0 <= self.gae_lambda <= 1, "gae_lambda", f"must be in [0, 1], got {self.gae_lambda}")
         require(self.entropy_cost >= 0, "entropy_cost", f"must be >= 0, got {self.entropy_cost}")
         require(self.max_devices_per_host >= 0, "max_devices_per_host", "must be >= 0")
+        require(self.noise_scale > 0, "noise_scale", f"must be > 0, got {self.noise_scale}")
         require(all(h > 0 for h in self.policy_hidden + self.value_hidden), "policy_hidden",
                 "layer sizes must be > 0")
         require(self.batch_size * self.num_minibatches % self.num_envs == 0, "batch_size",

@@ -39,8 +39,10 @@ def pooled_normalizer(params, n_followers: int):
 
 
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
-                       value_hidden: Sequence[int] = (256, 256), activation=linen.swish):
-    """A brax `network_factory` for the shared follower policy and a privileged critic."""
+                       value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0):
+    """A brax `network_factory` for the shared follower policy and a privileged critic.
+    noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
+    the tanh is about 0.69 x noise_scale)."""
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -49,7 +51,7 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
         if action_size != F * ACT_PER_FOLLOWER or observation_size["state"][-1] != F * OBS_PER_FOLLOWER:
             raise ValueError(f"team networks for {F} followers need obs 'state' {F * OBS_PER_FOLLOWER} and "
                              f"{F * ACT_PER_FOLLOWER} actions, got {observation_size['state']} and {action_size}")
-        dist = distribution.NormalTanhDistribution(event_size=action_size)
+        dist = distribution.NormalTanhDistribution(event_size=action_size, var_scale=noise_scale)
         mlp = networks.MLP(layer_sizes=list(policy_hidden) + [2 * ACT_PER_FOLLOWER], activation=activation,
                            kernel_init=jax.nn.initializers.lecun_uniform())
 

@@ -111,7 +111,7 @@ def ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
         # the step-0 evaluation compiled its rollout once more than the later ones
         normalize_observations_std_eps=np.float32(0.0),
         max_devices_per_host=p.max_devices_per_host or None,
-        network_factory=make_team_networks(env.n_followers, p.policy_hidden, p.value_hidden),
+        network_factory=make_team_networks(env.n_followers, p.policy_hidden, p.value_hidden, noise_scale=p.noise_scale),
         randomization_fn=randomization_fn(env), wrap_env_fn=wrap_for_training,
     )
 

@@ -1,0 +1,65 @@
+"""The scenario mix, the follower collision test and the precision reward, by hand."""
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
+from morpholander_jax.envs.rewards import reward_terms
+from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN, collided
+from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
+from morpholander_jax.system import Team
+
+W = 12
+
+
+def test_mix_draws_every_scenario_in_one_batch():
+    """Every third world is rough and runs `uneven`; the flat ones draw even and relocated, and a
+    relocated episode starts on the pads while an even one starts on the ground, 1.5 m away."""
+    cfg = EnvConfig(task=TaskConfig(scenario="mix", episode_s=0.2))
+    env = LandingEnv(cfg)
+    F = env.n_followers
+    rand = functools.partial(randomization_fn(env), rng=jax.random.split(jax.random.PRNGKey(3), W))
+    wenv = wrap_for_training(env, episode_length=cfg.episode_steps, randomization_fn=rand)
+    state = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(0), W))
+    scenario = np.asarray(state.info["scenario"])
+    models, _ = rand(env.sys)
+    rough = np.abs(np.asarray(models.hfield_data)).max(axis=1) > 0  # [W, nrow * ncol] per-world terrains
+    assert rough.tolist() == [i % 3 == 1 for i in range(W)]
+    assert np.all((scenario == UNEVEN) == rough)
+    assert {EVEN, UNEVEN, RELOCATED} <= set(scenario.tolist())
+    dist = np.linalg.norm(np.asarray(state.obs["state"]).reshape(W, F, 9)[..., :2], axis=-1)  # [W, F]
+    assert np.all(dist[scenario == RELOCATED] < 0.01)  # on the pads, hover target straight above
+    assert np.all(dist[scenario != RELOCATED] > 1.2)
+    onehot = np.asarray(state.obs["privileged_state"])[:, -3:]
+    np.testing.assert_array_equal(onehot.argmax(axis=1), scenario)
+
+
+def test_followers_collide_when_hulls_overlap():
+    team = Team()
+    r, h = team.hull_radius, team.hull_half_height
+    assert 0.06 < r < 0.08 and h == 0.012  # the rotor tips: 46 mm arm + 23 mm rotor disc
+    apart = jnp.array([[0.0, 0.0, 0.5], [2 * r + 0.001, 0.0, 0.5]])
+    close = jnp.array([[0.0, 0.0, 0.5], [2 * r - 0.001, 0.0, 0.5 + 2 * h - 0.001]])
+    above = jnp.array([[0.0, 0.0, 0.5], [0.01, 0.0, 0.5 + 2 * h + 0.001]])
+    assert not bool(collided(team, apart))
+    assert bool(collided(team, close))
+    assert not bool(collided(team, above))
+    assert not bool(collided(team, jnp.zeros((1, 3))))  # one follower: nothing to hit
+
+
+def test_precision_term_by_hand():
+    cfg = RewardConfig(distance=1.0, alpha=0.0, beta=0.0, gamma=0.0, xi=2.0, xi_radius=0.05, precision=3.0,
+                       precision_radius=0.01, landed=10.0, crashed=50.0)
+    delta = jnp.zeros((2, 9)).at[0, 0].set(0.004).at[1, 1].set(0.03)  # 4 mm and 3 cm off
+    action = jnp.zeros((2, 3))
+    args = (jnp.zeros(2), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0))
+    terms = reward_terms(cfg, delta, action, *args)
+    np.testing.assert_allclose(terms["precision"], 3.0 * (np.exp(-0.4) + np.exp(-3.0)), rtol=1e-6)
+    # finishing at rest: the 7 steps left pay xi, precision and the distance cost where each landed
+    at_rest = dataclasses.replace(cfg, finish_at_rest=True)
+    done = reward_terms(at_rest, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
+    per_step = 2 * 2.0 + 3.0 * (np.exp(-0.4) + np.exp(-3.0)) - (0.004 + 0.03)
+    np.testing.assert_allclose(done["landed"], 10.0 + 7 * per_step, rtol=1e-6)
