@@ -1,13 +1,13 @@
 # Sourced by the jobs in scripts/gpu/, run from the repo root. Either PY is an environment with
 # the project installed (`make install GPU=1`, PY=.venv/bin/python), or, on an offline GPU
 # machine whose image has jax but not mujoco, mujoco-mjx or brax, WHEELS names a folder of their
-# wheels (pip download) that are installed first. Sets PYTHONPATH, the XLA flags, `left`
-# (seconds to the deadline END, counted from the job's start), `bounded CMD...` (CMD stopped at
-# END, SIGINT then SIGKILL), `set_args` (SETS as --set options) and `stamp` (a line in
-# $OUT/job.txt) and `pack [FILE...]` (with PACK=1, $OUT's results as one results.tgz beside
-# job.txt and copies of the FILEs named, paths under $OUT, for a device tool that returns only a
-# few files). Results go to $OUT (default
-# runs/gpu_job); give each job of one command its own OUT folder.
+# wheels (docs/training.md has the `pip download` line) that are installed first. Sets
+# PYTHONPATH, the XLA flags, `left` (seconds to the deadline END, counted from the job's start),
+# `bounded CMD...` (CMD stopped at END, SIGINT then SIGKILL), `set_args` (SETS as --set options),
+# `stamp` (a line in $OUT/job.txt) and `pack [FILE...]` (with PACK=1, $OUT's results as one
+# results.tgz beside job.txt and copies of the FILEs named, paths under $OUT, for a job runner
+# that copies back only a few files). Results go to $OUT (default runs/gpu_job); give each job
+# of one command its own OUT folder.
 T0=$(date +%s)
 OUT=${OUT:-runs/gpu_job}
 PY=${PY:-python3}
