@@ -19,7 +19,7 @@ TRIALS ?= 16
 EXPERIMENT ?= all
 EVAL_SET ?=
 
-.PHONY: install test test-all bench bench-gpu demo train resume export eval sweep clean
+.PHONY: install test test-all docs-check bench bench-gpu demo train resume export eval sweep clean
 
 install: $(STAMP)
 
@@ -34,6 +34,10 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ""
+
+# README and docs/: links, image paths and make targets exist (plain Python, needs no install).
+docs-check:
+	$(PYTHON) tests/test_docs.py
 
 bench: $(STAMP)
 	$(PY) -m morpholander_jax bench --worlds $(WORLDS) $(BENCH_FLAGS)
