@@ -58,16 +58,25 @@ def commands_table(text: str) -> list[str]:
     return [m.group(1) for line in rows if (m := re.match(r"\|\s*`make ([A-Za-z0-9_.-]+)", line))]
 
 
+def anchors(markdown: str) -> set[str]:
+    """GitHub's ids of a page's headings: lower case, punctuation dropped, spaces as hyphens."""
+    headings = re.findall(r"^#+\s+(.*?)\s*$", _strip_code_blocks(markdown), re.MULTILINE)
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in headings}
+
+
 def test_links_and_images_point_at_files():
     missing = []
     for doc in _docs():
         for target in _link_targets(doc.read_text()):
-            if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
-                continue  # a URL or an anchor of the same page
-            path = target.split("#", 1)[0]
-            if not (doc.parent / path).exists():
+            if re.match(r"^[a-z][a-z0-9+.-]*:", target):
+                continue  # a URL
+            path, _, anchor = target.partition("#")
+            file = doc.parent / path if path else doc
+            if not file.exists():
                 missing.append(f"{doc.relative_to(ROOT)}: ({target})")
-    assert not missing, "links to missing files:\n" + "\n".join(missing)
+            elif anchor and file.suffix == ".md" and anchor not in anchors(file.read_text()):
+                missing.append(f"{doc.relative_to(ROOT)}: ({target}): no such heading")
+    assert not missing, "links to missing files or headings:\n" + "\n".join(missing)
 
 
 def test_paths_in_backticks_exist():
@@ -108,6 +117,8 @@ def _self_test():
     """The checks catch what they are for, on made-up text."""
     assert _link_targets("![a](docs/x.png) [b](docs/y.md#top) <img src='z.gif'>") == ["docs/x.png", "docs/y.md#top", "z.gif"]
     assert _link_targets("```\n[a](nowhere.md)\n```\n") == []
+    assert anchors("# T\n### On a GPU\n## `make train` on a CPU (`experiments/cpu.py`)\n") == {
+        "t", "on-a-gpu", "make-train-on-a-cpu-experimentscpupy"}
     assert _PATH.findall("`docs/bench/` and `tests/policy_fixtures.linear_policy` and `runs/x`") == [
         "docs/bench/", "tests/policy_fixtures.linear_policy"]
     assert commands_table("# t\n## Commands\n| command | what |\n|---|---|\n| `make a X=1` | . |\n"
