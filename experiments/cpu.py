@@ -3,8 +3,8 @@
 One curriculum stage (land): on 2 cores each extra stage costs another ~2.5 min of compilation.
 Few worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training
 step takes 1280 of them (200 training steps in the run, against 16 with 128 worlds x 20 steps),
-which learned faster on both seeds tried (docs/training.md). 256k env steps since the contact
-limit made the physics 1.75x faster on CPU (session 11: 12.5 min, against 9.4 min for 164k).
+which learned faster on both seeds tried (docs/training.md). 256k env steps take about 12.5
+minutes on 2 cores.
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig

@@ -83,8 +83,8 @@ def test_landing_plot_shows_every_landing():
 
 
 def test_levelling_plot_shows_the_most_tilted_trial():
-    """Session 13's figure showed trial 0, whose leader never tilted (0.03 deg) while trial 2 went
-    to 11.8 deg: the figure is of the trial with the largest peak tilt."""
+    """The figure is of the trial with the largest peak tilt, not trial 0 (whose leader may never
+    tilt while another's goes to 11.8 deg)."""
     tilt = np.zeros((4, 50))
     tilt[0, 10] = 0.0005
     tilt[2, 20:30] = np.linspace(0.2, 0.0, 10)
@@ -145,7 +145,7 @@ def test_eval_lands_and_writes_everything(relocated_eval):
     lead = np.linalg.norm(tr.pad[:, -1, 0, :2] - tr.pad[:, 0, 0, :2], axis=-1)
     assert np.all(np.abs(lead - 0.5) < 0.05)  # the leader really relocated by relocate_distance
     # the leader stays level on its pads' terrain, so the tilt gate keeps every foot down (without
-    # it, session 13's level leader raised all four feet to the limit in 12 of 16 trials)
+    # it, a level leader raised all four feet to the limit in 12 of 16 trials)
     assert np.all(tr.leg_x == 0.0)
     for f in ("landing_positions.png", "trajectories_3d.png", "levelling_relocated.png"):
         assert (out / f).stat().st_size > 10_000

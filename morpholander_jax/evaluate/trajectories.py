@@ -17,8 +17,7 @@ class Trajectories:
     hover [W, T]: 1 while the task asks for a hover.
     crash, blowup [W, T]: the env's crash test and physics blow-up flags at that step.
     leader_quat [W, T, 4] (wxyz), leader_tilt [W, T] (rad).
-    leg_x [W, T, 4]: the levelling set-points as foot lifts (m); files written before session 14
-    hold the raw set-points (0..x_max segments).
+    leg_x [W, T, 4]: the levelling set-points as foot lifts (m).
     qpos [W, T, nq]: full MuJoCo positions (for video). terrain_ids [W].
     dt: policy period (s); rest_z: a resting follower's centre height above the pad (m);
     pad_half: pad half width (m); land_height (m), land_speed (m/s): the resting thresholds.
