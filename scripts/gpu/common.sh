@@ -23,6 +23,17 @@ left() { local s=$(( END - ($(date +%s) - T0) )); echo $(( s > 1 ? s : 1 )); }
 bounded() { timeout -s INT -k 15 "$(left)" "$@"; }
 set_args() { for s in ${SETS:-}; do printf -- ' --set %s' "$s"; done; }
 stamp() { echo "$* at $(( $(date +%s) - T0 )) s" >> "$OUT/job.txt"; }
+# export_all RUN: every kept checkpoint of RUN as RUN/policy_<env steps>.npz and the latest as
+# RUN/policy.npz (numpy: readable, and evaluable, without this machine's orbax and jax)
+export_all() {
+  local run=$1 c step
+  for c in "$run"/checkpoints/*/; do
+    step=$(basename "$c")
+    [[ "$step" =~ ^[0-9]+$ ]] && timeout 60 "$PY" -m morpholander_jax export --run "$run" --step "$step" \
+      --out "$run/policy_$step.npz" --no-onnx > /dev/null 2>&1
+  done
+  timeout 60 "$PY" -m morpholander_jax export --run "$run" --out "$run/policy.npz" --no-onnx
+}
 pack() {
   [ "${PACK:-0}" = 1 ] || return 0
   tar czf /tmp/results.tgz -C "$OUT" --exclude=./job.txt . && mv /tmp/results.tgz "$OUT/results.tgz" || return 1

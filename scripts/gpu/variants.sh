@@ -27,12 +27,7 @@ pids=()
 for v in "${variants[@]}"; do
   name=${v%%:*}; run=runs/variants/$name
   (
-    for c in "$run"/checkpoints/*/; do
-      step=$(basename "$c")
-      [[ "$step" =~ ^[0-9]+$ ]] && timeout 60 "$PY" -m morpholander_jax export --run "$run" --step "$step" \
-        --out "$run/policy_$step.npz" --no-onnx > /dev/null 2>&1
-    done
-    timeout 60 "$PY" -m morpholander_jax export --run "$run" --out "$run/policy.npz" --no-onnx > "$OUT/export-$name.log" 2>&1
+    export_all "$run" > "$OUT/export-$name.log" 2>&1
     bounded "$PY" -m morpholander_jax eval --policy "$run/policy.npz" --experiment all --trials 16 --no-video \
       --no-progress --out "$run/eval" > "$OUT/eval-$name.log" 2>&1
   ) &
