@@ -1,14 +1,21 @@
-"""GPU size: the full landing task on `even` with the paper's two-stage curriculum (position
-hold, then position set and land), thousands of worlds.
+"""`make train` on a GPU: one policy for all three experiments, with the paper's two-stage
+curriculum (position hold, then position set and land), 2048 worlds.
 
-The sizing (2048 worlds, 10-step unrolls, 256 x 16 minibatches, lr 1e-3) is the one measured on
-an H200 in session 13: with `curriculum.hold_fraction=0` it reached 8.1 cm training error and
-81 % of followers landed after 10M env steps (425 s, 4.5e4 env steps/s; README)."""
+- `env.task.scenario=mix`: every third world is rough (`uneven`); the flat ones draw `even` or
+  `relocated` at each reset, so one batch trains every scenario.
+- Reward: the paper's terms plus the precision term (peak 1 at the target, e-folding 1 cm), and
+  an early finish pays what each follower would earn at rest where it landed
+  (`finish_at_rest`), so landing precision keeps paying after the landing.
+- Sizing: 2048 worlds, 10-step unrolls, 256 x 16 minibatches (40960 env steps per training
+  step), 4 passes, lr 1e-3; 50M env steps, an evaluation and checkpoint every 5M.
+"""
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
 
 CONFIG = override(TrainConfig(), [
-    "env.task.scenario=even",
+    "env.task.scenario=mix",
+    "env.reward.precision=1.0",
+    "env.reward.finish_at_rest=true",
     "curriculum.hold_fraction=0.1",
     "ppo.num_timesteps=50000000",
     "ppo.num_envs=2048",
@@ -19,4 +26,5 @@ CONFIG = override(TrainConfig(), [
     "ppo.num_evals=11",
     "ppo.num_eval_envs=256",
     "ppo.learning_rate=1e-3",
+    "keep_checkpoints=11",
 ])
