@@ -132,14 +132,17 @@ def test_blowup_ends_episode_and_stays_contained():
 @pytest.mark.timeout(900)
 def test_scripted_guidance_lands_and_is_counted():
     """A hand-written guidance law on the noisy Delta s (climb when far, then P-control onto the
-    pad) lands both followers in `even`: landing detection, success and error metrics work."""
+    pad) lands both followers in `even`: landing detection, success and error metrics work. The
+    paths cross; the law keeps the followers apart from Delta s alone (the one heading to -y
+    climbs 10 cm higher than the one heading to +y), since a collision is a crash."""
     env, wenv = _wrapped("even", episode_s=8.0)
     F = env.n_followers
 
     def guide(obs):
         d = obs.reshape(W, F, 9)[..., :3]
         far = jnp.linalg.norm(d[..., :2], axis=-1, keepdims=True) > 0.15
-        cmd = jnp.concatenate([1.5 * d[..., :2], 1.5 * (d[..., 2:] + jnp.where(far, 0.25, 0.0))], axis=-1)
+        climb = jnp.where(far, 0.25 - 0.05 * jnp.sign(d[..., 1:2]), 0.0)
+        cmd = jnp.concatenate([1.5 * d[..., :2], 1.5 * (d[..., 2:] + climb)], axis=-1)
         return jnp.clip(cmd, -1.0, 1.0).reshape(W, F * 3)
 
     def run(key):
@@ -154,3 +157,25 @@ def test_scripted_guidance_lands_and_is_counted():
     assert np.all(done.any(axis=0)) and np.all(first < env.cfg.episode_steps - 1)  # ended by landing
     assert np.all(success[first, w] == 1) and np.all(crash[first, w] == 0)
     assert np.all(err[first, w] < 5.0)
+
+
+def test_finished_worlds_restart_from_the_refreshed_pool():
+    """A finished world takes its pool entry; `refresh` draws a new pool (new starts), and the
+    step itself resets nothing (no reset in the step's program beyond the pool pick)."""
+    env, wenv = _wrapped("even", episode_s=0.04)  # 2 env steps per episode
+    F = env.n_followers
+    reset, step, refresh = jax.jit(wenv.reset), jax.jit(wenv.step), jax.jit(wenv.refresh)
+    a = jnp.zeros((W, env.action_size))
+    s0 = reset(jax.random.split(jax.random.PRNGKey(1), W))
+    pool = np.asarray(s0.info["fresh"]["obs"]["state"])
+    s = step(step(s0, a), a)  # every world's episode ends: it restarts from the pool
+    assert np.all(np.asarray(s.done) == 1)
+    np.testing.assert_array_equal(np.asarray(s.obs["state"]), pool)
+    assert not np.allclose(pool, np.asarray(s0.obs["state"]))  # the pool is not the first start
+    s = refresh(s)
+    new_pool = np.asarray(s.info["fresh"]["obs"]["state"])
+    assert not np.allclose(new_pool, pool)
+    s = step(step(s, a), a)
+    np.testing.assert_array_equal(np.asarray(s.obs["state"]), new_pool)
+    starts = new_pool.reshape(W, F, 9)[..., :2]
+    assert np.all((np.linalg.norm(starts, axis=-1) > 1.2))  # fresh ground starts, 1.5 m out

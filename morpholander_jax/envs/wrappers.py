@@ -9,8 +9,9 @@ Terrains are numbered: terrain `id` is drawn from PRNGKey(id). Training draws ev
 evaluation uses odd ones (`heldout_terrain_ids`), so no evaluated terrain was ever trained on.
 
 `wrap_for_training` is brax's `envs.training.wrap` with one change: a finished episode restarts
-from a fresh `reset` (new start positions, leader pose, noise), where brax's AutoResetWrapper
-replays each world's first state forever. Given `reward_weights`, the reward is recombined from
+from a fresh `reset` (new start positions, leader pose, noise), drawn into a pool that the
+trainer refreshes once per unroll (`FreshResetWrapper.refresh`), where brax's AutoResetWrapper replays each
+world's first state forever. Given `reward_weights`, the reward is recombined from
 the env's reward basis with those (possibly traced) weights (`Reweighted`), below the episode
 counter so that episode sums use them too.
 """
@@ -74,7 +75,14 @@ def randomization_fn(env: LandingEnv, terrain_ids: np.ndarray | None = None) -> 
 
 
 class FreshResetWrapper(Wrapper):
-    """Auto-reset finished worlds with `reset_fn(new keys)` (a fresh start), not a replay."""
+    """Auto-reset finished worlds with fresh starts from a pool, not a replay of the first state.
+
+    The pool (`info['fresh']`) holds one fresh reset per world, drawn by `reset_fn(new keys)`; a
+    world that finishes takes its pool entry. `refresh(state)` draws a new pool: a reset of every
+    world costs about one physics tick each, so a trainer refreshes once per unroll instead of
+    resetting every world at every step. A world that finishes twice between two refreshes
+    starts from the same pool entry again.
+    """
 
     def __init__(self, env, reset_fn: Callable[[jax.Array], State]):
         super().__init__(env)
@@ -83,7 +91,15 @@ class FreshResetWrapper(Wrapper):
     def reset(self, rng: jax.Array) -> State:
         state = self.env.reset(rng)
         state.info["reset_rng"] = jax.vmap(lambda k: jax.random.fold_in(k, 1))(rng)
-        return state
+        return self.refresh(state)
+
+    def refresh(self, state: State) -> State:
+        """`state` with a new pool of fresh starts (and each world's reset key advanced)."""
+        keys = jax.vmap(jax.random.split)(state.info["reset_rng"])
+        fresh = self._reset_fn(keys[:, 1])
+        info = dict(state.info, reset_rng=keys[:, 0],
+                    fresh={"pipeline_state": fresh.pipeline_state, "obs": fresh.obs, "info": fresh.info})
+        return state.replace(info=info)
 
     def step(self, state: State, action: jax.Array) -> State:
         if "steps" in state.info:
@@ -91,18 +107,17 @@ class FreshResetWrapper(Wrapper):
             state.info.update(steps=steps)
         state = state.replace(done=jnp.zeros_like(state.done))
         state = self.env.step(state, action)
-        keys = jax.vmap(jax.random.split)(state.info["reset_rng"])
-        fresh = self._reset_fn(keys[:, 1])
+        fresh = state.info["fresh"]
 
         def pick(new, old):
             done = jnp.reshape(state.done, state.done.shape + (1,) * (old.ndim - state.done.ndim))
             return jnp.where(done, new, old)
 
-        info = dict(state.info, reset_rng=keys[:, 0])
-        for k, v in fresh.info.items():
+        info = dict(state.info)
+        for k, v in fresh["info"].items():
             info[k] = jax.tree.map(pick, v, state.info[k])
-        return state.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
-                             obs=jax.tree.map(pick, fresh.obs, state.obs), info=info)
+        return state.replace(pipeline_state=jax.tree.map(pick, fresh["pipeline_state"], state.pipeline_state),
+                             obs=jax.tree.map(pick, fresh["obs"], state.obs), info=info)
 
 
 class Reweighted(Wrapper):
