@@ -52,6 +52,14 @@ def _positive(cast):
     return parse
 
 
+def _checkpoint(text: str):
+    from morpholander_jax.train.checkpoint import parse_selection  # jax-free
+    try:
+        return parse_selection(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--checkpoint ")) from None
+
+
 def _batched_keys() -> str:
     from morpholander_jax.train.config import BATCHED_KEYS  # jax-free: keeps --help fast
     return ", ".join(BATCHED_KEYS)
@@ -75,23 +83,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also where a tick's time goes: bare mjx.step, without contacts, without constraints, 1 solver iteration")
     b.add_argument("--env", action="store_true", help="also the landing env's steps/s (randomized worlds, random actions)")
     b.add_argument("--train", action="store_true",
-                   help="also brax PPO's sustained env steps/s and training compile time (experiments/gpu.py's task)")
+                   help="also PPO's sustained env steps/s and training compile time (experiments/gpu.py's task)")
     b.add_argument("--train-steps", type=_positive(int), default=5, help="training steps per timed PPO epoch")
     d = sub.add_parser("demo", parents=[common], help="scripted landing on uneven terrain, with plots")
     d.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
     d.add_argument("--seconds", type=_positive(float), default=10.0)
     d.add_argument("--seed", type=int, default=0)
-    t = sub.add_parser("train", help="train the follower policy with brax PPO (see experiments/)")
+    t = sub.add_parser("train", help="train the follower policy with PPO (see experiments/)")
     t.add_argument("--config", type=pathlib.Path, default=None,
                    help="experiment file defining CONFIG (default: experiments/gpu.py on a GPU, else cpu.py)")
     t.add_argument("--out", type=pathlib.Path, default=None, help="run folder (default runs/<config name>)")
     t.add_argument("--set", **_SET,
                    help="override a TrainConfig field, dotted (e.g. ppo.num_envs=4096, env.task.scenario=uneven)")
     t.add_argument("--resume", type=pathlib.Path, default=None, metavar="RUN",
-                   help="continue the run in RUN from its latest checkpoint, with its saved config")
+                   help="continue the run in RUN from its latest checkpoint, with its saved config "
+                        "(a finished run is left as it is)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     e = sub.add_parser("eval", help="the paper's landing experiments for a policy, with results, plots and video")
-    e.add_argument("--policy", type=pathlib.Path, required=True, help="policy .npz, or a run folder (latest checkpoint)")
+    e.add_argument("--policy", type=pathlib.Path, required=True, help="policy .npz, or a run folder (see --checkpoint)")
+    e.add_argument("--checkpoint", type=_checkpoint, default="best",
+                   help="a run folder's checkpoint: best (by the evaluation's landing metrics), latest, or an env step")
     e.add_argument("--experiment", choices=("even", "uneven", "relocated", "all"), default="all")
     e.add_argument("--trials", type=_positive(int), default=16, help="trials per experiment")
     e.add_argument("--seed", type=int, default=1, help="evaluation seed: held-out terrain ids and start states")
@@ -112,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX)")
     x.add_argument("--run", type=pathlib.Path, required=True, help="run folder")
     x.add_argument("--out", type=pathlib.Path, default=None, help="policy .npz (default <run>/policy.npz)")
-    x.add_argument("--step", type=int, default=None, help="checkpoint env step (default the latest)")
+    x.add_argument("--checkpoint", type=_checkpoint, default="best",
+                   help="best (by the evaluation's landing metrics; default), latest, or an env step")
     x.add_argument("--no-onnx", action="store_true", help="skip the .onnx written next to the .npz")
     return p
 
@@ -128,7 +140,8 @@ def _train(args) -> int:
     from morpholander_jax.config import from_dict
     from morpholander_jax.experiments import load_experiment
     from morpholander_jax.train.config import TrainConfig
-    from morpholander_jax.train.run import check_devices, init_distributed, plan
+    from morpholander_jax.train.devices import check_devices, init_distributed
+    from morpholander_jax.train.plan import plan, total_env_steps
 
     try:
         if args.resume is not None:
@@ -149,20 +162,30 @@ def _train(args) -> int:
         plan(cfg)
         init_distributed(cfg)
         check_devices(cfg)
+        if args.resume is not None:
+            from morpholander_jax.train.run import check_resumable
+            check_resumable(out)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         return _fail("train", exc)
-    from morpholander_jax.train.run import train
+    from morpholander_jax.train.run import finished_summary, train
+    if args.resume is not None and (done := finished_summary(out, total_env_steps(cfg, plan(cfg)))) is not None:
+        print(f"morpholander_jax train: {out} finished already at {done['env_steps']} env steps "
+              "(final.json); nothing changed", file=sys.stderr)
+        return 0
     summary = train(cfg, out, resume=args.resume is not None, show_progress=not args.no_progress)
     print(json.dumps(summary, indent=2))
     print(f"wrote {out}")
     return 0
 
 
-def _load_policy(path: pathlib.Path):
+def _load_policy(path: pathlib.Path, checkpoint):
     from morpholander_jax.policy_numpy import NumpyPolicy
     if path.is_dir():
         from morpholander_jax.export import run_policy
-        return run_policy(path)
+        policy = run_policy(path, checkpoint)
+        print(f"policy of {path}: checkpoint {policy.header['source']['checkpoint']} "
+              f"({policy.header['source']['selected']})")
+        return policy
     return NumpyPolicy.load(path)
 
 
@@ -174,7 +197,7 @@ def _eval(args) -> int:
     protocol = Protocol(experiments=experiments, trials=args.trials, seed=args.seed, rest_s=args.rest_s,
                         video=not args.no_video, overrides=tuple(args.set))
     try:
-        policy = _load_policy(args.policy)
+        policy = _load_policy(args.policy, args.checkpoint)
         check(policy, protocol)
     except (ConfigError, ValueError, PolicyFileError, FileNotFoundError) as exc:
         return _fail("eval", exc)
@@ -196,10 +219,12 @@ def _export(args) -> int:
         return _fail("export", f"--out {out}: must end in .npz")
     onnx_out = None if args.no_onnx else out.with_suffix(".onnx")
     try:
-        header = export_run(args.run, out, args.step, onnx_out)
+        header = export_run(args.run, out, args.checkpoint, onnx_out)
     except (ValueError, PolicyFileError, FileNotFoundError) as exc:
         return _fail("export", exc)
-    print(f"wrote {out}" + (f" and {onnx_out}" if onnx_out else "") + f" (checkpoint {header['source']['checkpoint']})")
+    source = header["source"]
+    print(f"wrote {out}" + (f" and {onnx_out}" if onnx_out else "")
+          + f" (checkpoint {source['checkpoint']}: {source['selected']})")
     return 0
 
 

@@ -4,14 +4,12 @@ and device memory; the physics-only benchmark is `bench.py`.
 - env: the landing env as brax trains it (per-world randomization, fresh auto-reset), a jitted
   `lax.scan` of `steps` policy steps with random actions; env steps/s = W * steps / time, and
   physics steps/s = that * substeps.
-- train: `ppo.train` on experiments/gpu.py's task with num_envs = W (batch_size = W / 8, 32
-  minibatches, so each training step takes 4 W samples, as gpu.py does at 4096 worlds), for
-  two epochs of `train_steps` training steps each, with `StateHook` installed as `train` has it
-  (without it brax compiles its epoch and its evaluation twice). Brax times each epoch; the
-  second one is the sustained rate (`training/sps`). Compile time is what jax reports for
-  tracing, lowering and compiling (its `/jax/core/compile/*` duration events) while the first
-  epoch runs: the first epoch's time minus the second's would also count the epochs' different
-  solver iterations (the Newton loop exits on convergence).
+- train: the trainer of `train` (train/ppo.py, K = 1) on experiments/gpu.py's task with
+  num_envs = W (batch_size = W / 8, 32 minibatches, so each training step takes 4 W samples, as
+  gpu.py does at 4096 worlds), for two evaluation intervals of `train_steps` training steps each
+  and no evaluation. Compile time is the ahead-of-time compile of the training epoch; the second
+  interval's env steps over its time are the sustained rate (`training/sps`): the first interval
+  would also count the epochs' different solver iterations (the Newton loop exits on convergence).
 """
 from __future__ import annotations
 
@@ -19,17 +17,15 @@ import time
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from morpholander_jax.config import override
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.config import EnvConfig
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.run import ppo, ppo_kwargs
-from morpholander_jax.train.state_hook import StateHook
-
-
-COMPILE_EVENTS = "/jax/core/compile/"  # jaxpr trace, MLIR lowering, backend compile
+from morpholander_jax.train.interval import run_interval
+from morpholander_jax.train.ppo import Trainer, hyper_of
 
 
 def _memory() -> float | None:
@@ -77,39 +73,21 @@ def train_config(worlds: int, train_steps: int, base: TrainConfig) -> TrainConfi
 
 def bench_train(base: TrainConfig, worlds: int, train_steps: int = 5) -> dict:
     cfg = train_config(worlds, train_steps, base)
-    env = LandingEnv(cfg.env)
-    p = cfg.ppo
-    marks, compiles = [], []
-
-    def progress(step, metrics):
-        marks.append((time.perf_counter(), dict(metrics)))
-
-    def on_duration(event, duration, **_):
-        if event.startswith(COMPILE_EVENTS):
-            compiles.append((time.perf_counter(), duration))
-
-    jax.monitoring.register_event_duration_secs_listener(on_duration)
     t0 = time.perf_counter()
-    try:
-        with StateHook().installed():
-            ppo.train(env, num_timesteps=p.num_timesteps, num_evals=3, seed=cfg.seed, progress_fn=progress,
-                      **ppo_kwargs(cfg, env))
-    finally:
-        jax.monitoring.unregister_event_duration_listener(on_duration)
-    total_s = time.perf_counter() - t0
-    epochs = [(t, m) for t, m in marks if "training/sps" in m]
-    if len(epochs) < 2 or len(marks) < 3:
-        raise RuntimeError("brax reported fewer than two training epochs")
-    steps_per_epoch = p.num_timesteps // 2
-    train_sps = float(epochs[1][1]["training/sps"])
-    second_s = steps_per_epoch / train_sps
-    # the first epoch starts after the step-0 evaluation is reported and ends before its own
-    # evaluation, which brax runs before reporting the epoch
-    start, end = marks[0][0], epochs[0][0]
-    first_compile = sum(d for t, d in compiles if start <= t <= end)
-    return {"worlds": worlds, "env_steps": p.num_timesteps, "train_sps": train_sps,
-            "compile_s": first_compile, "epoch_s": second_s, "total_s": total_s, "peak_memory_gib": _memory(),
-            "batch_size": p.batch_size, "num_minibatches": p.num_minibatches}
+    trainer = Trainer(cfg)
+    hyper = trainer.put_hyper(hyper_of([cfg]))
+    carry = trainer.start(0, trainer.init(hyper), hyper)
+    trainer.prepare(0, carry, hyper, evaluate=False)
+    compile_s = sum(s for (name, _, _), s in trainer.compile_s.items() if name == "epoch")
+    carry, _, first_s = run_interval(trainer, 0, carry, hyper)
+    carry, metrics, second_s = run_interval(trainer, 0, carry, hyper)
+    if not np.all(np.isfinite(metrics["training/total_loss"])):
+        raise RuntimeError(f"non-finite loss in the {worlds}-world training benchmark")
+    steps = trainer.stages[0].steps_per_eval * cfg.ppo.env_steps_per_training_step
+    return {"worlds": worlds, "env_steps": 2 * steps, "train_sps": steps / second_s, "compile_s": compile_s,
+            "epoch_s": second_s, "first_epoch_s": first_s, "total_s": time.perf_counter() - t0,
+            "peak_memory_gib": _memory(), "batch_size": cfg.ppo.batch_size,
+            "num_minibatches": cfg.ppo.num_minibatches}
 
 
 def run_perf(world_counts: list[int], base: TrainConfig, env_steps: int, train_steps: int, do_env: bool,

@@ -1,6 +1,6 @@
-"""A run folder's latest (or chosen) checkpoint -> the policy `.npz` of `policy_numpy`.
+"""A run folder's best, latest or chosen checkpoint -> the policy `.npz` of `policy_numpy`.
 
-The checkpoint holds brax's full TrainingState; the policy is `params.policy` (brax MLP layers
+The checkpoint holds the trainer's full state; the policy is `params.policy` (brax MLP layers
 `hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
 `train.networks.pool_stats` that training uses.
 """
@@ -65,25 +65,20 @@ def _env_steps(state: dict) -> int:
     return int(np.asarray(steps))
 
 
-def run_policy(run: pathlib.Path, step: int | None = None) -> policy_numpy.NumpyPolicy:
-    """The policy of the run's checkpoint at `step` (latest if None), checked, in memory."""
+def run_policy(run: pathlib.Path, checkpoint="best") -> policy_numpy.NumpyPolicy:
+    """The policy of the run's checkpoint `checkpoint` ('best', 'latest' or an env step), checked,
+    in memory; its header's source says which checkpoint and why."""
     run = pathlib.Path(run)
     cfg = load_run_config(run)
     if not (run / "checkpoints").is_dir():
         raise FileNotFoundError(f"{run}: no checkpoints/ folder")
     ckpts = Checkpoints(run / "checkpoints")
     try:
-        steps = ckpts.steps()
-        if not steps:
-            raise FileNotFoundError(f"{run}/checkpoints: no checkpoint")
-        if step is None:
-            step = steps[-1]
-        elif step not in steps:
-            raise ValueError(f"{run}/checkpoints: no checkpoint at step {step} (have {steps})")
+        step, how = ckpts.select(checkpoint)
         state = ckpts.restore(step)
     finally:
         ckpts.close()
-    header, arrays = policy_from_state(state, cfg, {"run": str(run.resolve()), "checkpoint": step,
+    header, arrays = policy_from_state(state, cfg, {"run": str(run.resolve()), "checkpoint": step, "selected": how,
                                                     "env_steps": _env_steps(state)})
     header = dict(header, format=policy_numpy.FORMAT, version=policy_numpy.VERSION)
     return policy_numpy.NumpyPolicy(header, {k: np.asarray(v, np.float32) for k, v in arrays.items()})
@@ -97,11 +92,12 @@ def policy_arrays(policy: policy_numpy.NumpyPolicy) -> dict:
     return arrays
 
 
-def export_run(run: pathlib.Path, out: pathlib.Path, step: int | None = None, onnx_out: pathlib.Path | None = None
+def export_run(run: pathlib.Path, out: pathlib.Path, checkpoint="best", onnx_out: pathlib.Path | None = None
                ) -> dict:
-    """Write the run's policy to `out` (.npz) and, if asked, `onnx_out`; returns the header.
-    Every check passes before anything is written, and each file is written atomically."""
-    policy = run_policy(run, step)
+    """Write the run's policy (`checkpoint` as in `run_policy`) to `out` (.npz) and, if asked,
+    `onnx_out`; returns the header. Every check passes before anything is written, and each file
+    is written atomically."""
+    policy = run_policy(run, checkpoint)
     if onnx_out is not None:
         from morpholander_jax.export.onnx_graph import save_onnx
         save_onnx(policy, onnx_out)

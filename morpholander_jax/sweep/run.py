@@ -12,7 +12,6 @@ members of its group (a member trains the same in any batch).
 """
 from __future__ import annotations
 
-import functools
 import json
 import os
 import pathlib
@@ -28,11 +27,12 @@ from morpholander_jax.evaluate.protocol import evaluate
 from morpholander_jax.export.from_run import run_policy
 from morpholander_jax.sweep import report
 from morpholander_jax.sweep.spec import SweepConfig, members
-from morpholander_jax.train.batched import BatchedPPO, hyper_of, structure
 from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.interval import member, run_interval
+from morpholander_jax.train.plan import plan
 from morpholander_jax.train.plots import learning_curve
-from morpholander_jax.train.run import plan
-from morpholander_jax.train.state_hook import env_steps
+from morpholander_jax.train.ppo import Trainer, env_steps, hyper_of, structure
+from morpholander_jax.train.run import trainer_for
 
 MEMBER_PANELS = (("episode/sum_reward", "training episode return"),
                  ("episode/landing_error_cm", "training landing error [cm]"),
@@ -47,11 +47,6 @@ def _write_atomic(path: pathlib.Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
-
-
-def _member(ts, k: int):
-    """Member k's TrainingState, on the host."""
-    return jax.tree.map(lambda x: np.asarray(x)[k], jax.device_get(ts))
 
 
 def check_folder(sweep: SweepConfig, out: pathlib.Path) -> None:
@@ -69,46 +64,48 @@ def groups(sweep: SweepConfig) -> list[list[int]]:
     return list(out.values())
 
 
-@functools.lru_cache(maxsize=4)
-def trainer_for(structure_cfg) -> BatchedPPO:
-    """One trainer per program structure and process: its jitted programs (one per member count)
-    serve every later group of that structure, a resumed sweep's included."""
-    return BatchedPPO(structure_cfg)
-
-
-def _train_group(trainer: BatchedPPO, cfgs, dirs, bar) -> tuple:
-    """Train the members batched, logging each one's metrics.jsonl; -> (TrainingState [K], wall_s, epoch_s)."""
+def _train_group(trainer: Trainer, cfgs, dirs, bar) -> tuple:
+    """Train the members batched, one metrics.jsonl row per evaluation interval each (training
+    episodes and losses; no evaluation between epochs) -> (learner [K], wall_s, interval_s)."""
     logs = [open(d / "metrics.jsonl", "w") for d in dirs]
     t0 = time.time()
-    epoch_s = []
-    steps = [0]
-
-    def on_epoch(stage, epoch, metrics):
-        epoch_s.append(round(time.time() - t0 - sum(epoch_s), 3))
-        steps[0] += trainer.stages[stage].steps_per_epoch * trainer.steps_per_training_step
-        for k, f in enumerate(logs):
-            row = {"step": steps[0], "wall_s": round(time.time() - t0, 3), "stage": trainer.stages[stage].name,
-                   **{key: float(np.asarray(v)[k]) for key, v in metrics.items()}}
-            f.write(json.dumps(row) + "\n")
-            f.flush()
-        bar.update(1)
-        bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
-
+    interval_s, steps = [], 0
     try:
-        ts = trainer.train(hyper_of(cfgs), on_epoch)
-        jax.block_until_ready(ts)
+        hyper = trainer.put_hyper(hyper_of(cfgs))
+        ts = trainer.init(hyper)
+        for si, stage in enumerate(trainer.stages):
+            carry = trainer.start(si, ts, hyper)
+            trainer.prepare(si, carry, hyper, evaluate=False)
+            for _ in range(stage.evals):
+                carry, metrics, seconds = run_interval(trainer, si, carry, hyper, lambda: bar.update(1))
+                interval_s.append(round(seconds, 3))
+                steps += stage.steps_per_eval * trainer.env_steps_per_training_step
+                for k, f in enumerate(logs):
+                    row = {"step": steps, "wall_s": round(time.time() - t0, 3), "stage": stage.name,
+                           **member(metrics, k)}
+                    f.write(json.dumps(row) + "\n")
+                    f.flush()
+                bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
+            ts = carry.train
+        ts = jax.block_until_ready(ts)
     finally:
         for f in logs:
             f.close()
-    return ts, round(time.time() - t0, 2), epoch_s
+    return ts, round(time.time() - t0, 2), interval_s
 
 
-def _save(directory: pathlib.Path, state, trainer: BatchedPPO) -> None:
+def _member(ts, k: int):
+    """Member k's learner, on the host."""
+    return jax.tree.map(lambda x: np.asarray(x)[k], jax.device_get(ts))
+
+
+def _save(directory: pathlib.Path, state, trainer: Trainer) -> None:
+    """The member's final learner (no worlds: a sweep resumes by training a member again)."""
     ckpts = Checkpoints(directory)
     try:
         last = trainer.stages[-1]
-        ckpts.save(env_steps(state), state,
-                   {"stage": len(trainer.stages) - 1, "stage_epoch": last.epochs, "stage_name": last.name})
+        ckpts.save(env_steps(state), state, {"stage": len(trainer.stages) - 1, "stage_name": last.name,
+                                             "evals_done": sum(s.evals for s in trainer.stages)})
     finally:
         ckpts.close()
 
@@ -152,8 +149,8 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
                 (dirs[i] / "values.json").write_text(json.dumps(listed[i][0]))
             bar.set_description(f"sweep: {len(g)} members batched")
             trainer = trainer_for(structure(cfgs[0]))
-            ts, wall, epoch_s = _train_group(trainer, cfgs, [dirs[i] for i in g], bar)
-            entry = {"members": [member_id(i) for i in g], "batched_wall_s": wall, "batched_epoch_s": epoch_s,
+            ts, wall, interval_s = _train_group(trainer, cfgs, [dirs[i] for i in g], bar)
+            entry = {"members": [member_id(i) for i in g], "batched_wall_s": wall, "batched_interval_s": interval_s,
                      "device": jax.devices()[0].device_kind, "worlds_per_member": cfgs[0].ppo.num_envs}
             for k, i in enumerate(g):
                 _save(dirs[i] / "checkpoints", _member(ts, k), trainer)

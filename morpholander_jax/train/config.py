@@ -1,7 +1,7 @@
-"""Training configuration: the environment, brax PPO's arguments and the curriculum.
+"""Training configuration: the environment, PPO's settings, the curriculum and the devices.
 
 Experiments (experiments/*.py) define `CONFIG = TrainConfig(...)`; the CLI applies dotted
-`--set` overrides and `validate` checks everything, brax's divisibility rules included, before
+`--set` overrides and `validate` checks everything, the batch divisibility included, before
 any environment is built.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from morpholander_jax.envs.config import REWARD_WEIGHTS, EnvConfig
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
-    """Arguments of brax.training.agents.ppo.train (same names) and the network sizes."""
+    """PPO's settings (brax ppo.train's names) and the network sizes."""
     num_timesteps: int = 2_000_000
     num_envs: int = 64
     num_eval_envs: int = 16
@@ -50,7 +50,7 @@ class PPOConfig:
                 "layer sizes must be > 0")
         require(self.batch_size * self.num_minibatches % self.num_envs == 0, "batch_size",
                 f"batch_size * num_minibatches = {self.batch_size * self.num_minibatches} must be a multiple "
-                f"of num_envs = {self.num_envs} (brax)")
+                f"of num_envs = {self.num_envs} (whole unrolls per training step)")
 
     @property
     def env_steps_per_training_step(self) -> int:
@@ -71,8 +71,8 @@ class CurriculumConfig:
 @dataclasses.dataclass(frozen=True)
 class DistributedConfig:
     """Multi-host data parallelism through `jax.distributed.initialize` (one process per host,
-    each with its local devices; brax PPO pmaps over them and averages gradients across all).
-    Off: one process and its local devices."""
+    each with its local devices; the trainer's mesh spans them all and averages gradients across
+    all). Off: one process and its local devices."""
     enabled: bool = False
     coordinator_address: str = ""  # host:port of process 0
     num_processes: int = 1
@@ -103,7 +103,7 @@ class TrainConfig:
                 "is set per curriculum stage; leave it 'land' and use curriculum.hold_fraction")
 
 
-# Keys a sweep trains batched (train/batched.py): numbers that enter the traced program only.
+# Keys a sweep trains batched (train/ppo.py `Hyper`): numbers that enter the traced program only.
 BATCHED_PPO_KEYS = ("learning_rate", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
                     "reward_scaling", "max_grad_norm")
 BATCHED_KEYS = (("seed",) + tuple(f"ppo.{k}" for k in BATCHED_PPO_KEYS)

@@ -1,13 +1,11 @@
-"""Training metrics: a progress bar, metrics.jsonl and TensorBoard event files in the run folder."""
+"""Training metrics in the run folder: metrics.jsonl (one row per evaluation) and TensorBoard."""
 from __future__ import annotations
 
 import json
 import math
 import pathlib
-import time
 
 import numpy as np
-from tqdm import tqdm
 
 try:  # brax depends on tensorboardX; the GPU image may lack it
     from tensorboardX import SummaryWriter
@@ -21,19 +19,13 @@ def _scalar(value):
 
 
 class RunLogger:
-    def __init__(self, out: pathlib.Path, total_steps: int, start_step: int = 0, show: bool = True):
+    def __init__(self, out: pathlib.Path, tensorboard: bool = True):
         self.out = pathlib.Path(out)
         self._jsonl = open(self.out / "metrics.jsonl", "a")
-        self._tb = SummaryWriter(str(self.out / "tensorboard")) if SummaryWriter else None
-        self._bar = tqdm(total=total_steps, initial=start_step, unit="step", unit_scale=True, disable=not show,
-                         dynamic_ncols=True, desc="train")
-        self._t0 = time.time()
-        self.step = start_step
+        self._tb = SummaryWriter(str(self.out / "tensorboard")) if SummaryWriter and tensorboard else None
 
-    def log(self, step: int, metrics: dict, **extra) -> dict:
-        step = max(int(step), self.step)
-        row = {"step": step, "wall_s": round(time.time() - self._t0, 3), **extra,
-               **{k: _scalar(v) for k, v in metrics.items()}}
+    def log(self, step: int, wall_s: float, metrics: dict, **extra) -> dict:
+        row = {"step": int(step), "wall_s": round(wall_s, 3), **extra, **{k: _scalar(v) for k, v in metrics.items()}}
         self._jsonl.write(json.dumps(row) + "\n")
         self._jsonl.flush()
         if self._tb is not None:
@@ -41,19 +33,9 @@ class RunLogger:
                 if isinstance(v, float) and math.isfinite(v):
                     self._tb.add_scalar(k, v, step)
             self._tb.flush()
-        self._bar.update(step - self.step)
-        sps = row.get("training/sps")
-        post = {"sps": f"{sps:.3g}"} if sps is not None else {}
-        if "eval/episode_reward" in row:
-            post["reward"] = f"{row['eval/episode_reward']:.1f}"
-        if "eval/episode_landing_error_cm" in row:
-            post["err_cm"] = f"{row['eval/episode_landing_error_cm']:.2f}"
-        self._bar.set_postfix(post)
-        self.step = step
         return row
 
     def close(self):
-        self._bar.close()
         self._jsonl.close()
         if self._tb is not None:
             self._tb.close()
@@ -61,3 +43,15 @@ class RunLogger:
 
 def read_metrics(path: pathlib.Path) -> list[dict]:
     return [json.loads(line) for line in pathlib.Path(path).read_text().splitlines() if line.strip()]
+
+
+def keep_rows_until(path: pathlib.Path, step: int) -> list[dict]:
+    """Drop the rows after `step` (logged past the checkpoint a run resumes from); the kept rows."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        return []
+    rows = [r for r in read_metrics(path) if r["step"] <= step]
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    tmp.replace(path)
+    return rows

@@ -1,184 +1,214 @@
-"""Curriculum training with brax PPO, checkpoints at every evaluation and exact-state resume.
+"""`train`: a run folder trained through its curriculum plan by the one trainer (train/ppo.py).
 
-The run is planned in epochs (brax: one epoch = the training steps between two evaluations).
-Each curriculum stage is one `ppo.train` call; `StateHook` hands the full TrainingState from
-one stage to the next and from a checkpoint into a resumed run, so policy, value, normaliser,
-optimizer state and step count all continue. Every call uses the run's seed, so each world keeps
-its randomized terrain, masses and lags for the whole run, stages and resumes included (brax
-draws them from the seed), and a resumed stage keeps its epoch size. brax keeps its epoch keys
-local, so a resumed or later stage restarts that key sequence: resuming is deterministic but
-does not replay the uninterrupted run's random numbers.
+Per stage its programs compile once (shown as phases); per evaluation interval the bar moves per
+epoch, then come the evaluation, its metrics.jsonl row and a checkpoint (in that order, so every
+checkpoint's step has its row). The initial evaluation and checkpoint are at step 0.
+Resume: the latest checkpoint's learner, worlds, key and plan position; rows after its step
+(logged by a process killed before its next checkpoint) are dropped, so a resumed run writes what
+the uninterrupted one writes, and wall_s goes on from the checkpoint's. A finished run (final.json
+with the plan's last step checkpointed) is left as it is.
 
 Run folder: config.json (resolved), metrics.jsonl, tensorboard/, checkpoints/<env steps>/,
 learning_curve.png, and final.json once finished.
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 import json
-import math
 import pathlib
+import sys
 import time
 
 import jax
 import numpy as np
 
 from morpholander_jax.config import to_json
-from morpholander_jax.envs import LandingEnv
-from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
-from morpholander_jax.train import compat
-from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train import eval_summary
+from morpholander_jax.train.checkpoint import FORMAT, Checkpoints
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.logger import RunLogger
-from morpholander_jax.train.networks import make_team_networks
+from morpholander_jax.train.devices import check_devices, init_distributed, process_folder, replicated, worlds_sharded
+from morpholander_jax.train.interval import member, run_interval
+from morpholander_jax.train.logger import RunLogger, keep_rows_until, read_metrics
+from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
 from morpholander_jax.train.plots import learning_curve
-from morpholander_jax.train.state_hook import StateHook, env_steps
-
-compat.install()
-from brax.training.agents.ppo import train as ppo  # noqa: E402  (after the jax compatibility shim)
+from morpholander_jax.train.ppo import Carry, Trainer, env_steps, hyper_of, structure
+from morpholander_jax.train.progress import Progress
 
 
-@dataclasses.dataclass(frozen=True)
-class Stage:
-    name: str  # "hold" or "land"
-    epochs: int
-    steps_per_epoch: int  # brax training steps per epoch
-
-    def env_steps(self, cfg: TrainConfig) -> int:
-        return self.epochs * self.steps_per_epoch * cfg.ppo.env_steps_per_training_step
+@functools.lru_cache(maxsize=4)
+def trainer_for(structure_cfg: TrainConfig) -> Trainer:
+    """One trainer per program structure and process: its compiled programs serve every later
+    run of that structure (a sweep's groups, a resume in the same process)."""
+    return Trainer(structure_cfg)
 
 
-def plan(cfg: TrainConfig) -> list[Stage]:
-    """Split num_timesteps and num_evals - 1 epochs over the curriculum stages."""
-    p = cfg.ppo
-    epochs = p.num_evals - 1
-    fractions = [("hold", cfg.curriculum.hold_fraction), ("land", 1.0 - cfg.curriculum.hold_fraction)]
-    fractions = [(n, f) for n, f in fractions if f > 0]
-    if len(fractions) > epochs:
-        raise ValueError(f"ppo.num_evals = {p.num_evals} leaves fewer epochs than curriculum stages")
-    counts = [max(1, round(epochs * f)) for _, f in fractions]
-    counts[-1] = epochs - sum(counts[:-1])
-    stages = []
-    for (name, f), n in zip(fractions, counts):
-        per = math.ceil(p.num_timesteps * f / (n * p.env_steps_per_training_step))
-        stages.append(Stage(name, n, max(1, per)))
-    return stages
+def finished_summary(out: pathlib.Path, total: int) -> dict | None:
+    """final.json of a run whose last checkpoint is the plan's end, else None."""
+    final, ckdir = out / "final.json", out / "checkpoints"
+    if not (final.is_file() and ckdir.is_dir()):
+        return None
+    ckpts = Checkpoints(ckdir)
+    try:
+        return json.loads(final.read_text()) if ckpts.latest_step() == total else None
+    finally:
+        ckpts.close()
 
 
-def stage_env(cfg: TrainConfig, stage: Stage) -> LandingEnv:
-    return LandingEnv(dataclasses.replace(cfg.env, task=dataclasses.replace(cfg.env.task, stage=stage.name)))
+def check_resumable(out: pathlib.Path) -> None:
+    """ValueError if the run's latest checkpoint cannot be resumed by this version."""
+    if not (out / "checkpoints").is_dir():
+        return
+    ckpts = Checkpoints(out / "checkpoints")
+    try:
+        step = ckpts.latest_step()
+        if step is not None and ckpts.meta(step)["format"] != FORMAT:
+            raise ValueError(f"{out}: checkpoint {step} has format {ckpts.meta(step)['format']}: "
+                             f"it exports, but resumes only with the version that wrote it")
+    finally:
+        ckpts.close()
 
 
-def init_distributed(cfg: TrainConfig) -> None:
-    """Join the multi-host run (distributed.enabled); must come before any other jax call."""
-    d = cfg.distributed
-    if d.enabled and not jax.distributed.is_initialized():
-        jax.distributed.initialize(coordinator_address=d.coordinator_address, num_processes=d.num_processes,
-                                   process_id=d.process_id)
+def _host(tree):
+    """Member 0 of a [K, ...] device tree, as numpy (a replicated leaf from this process's copy)."""
+    def one(x):
+        x = x if x.is_fully_addressable else x.addressable_data(0)
+        return np.asarray(jax.device_get(x))[0]
+    return jax.tree.map(one, tree)
 
 
-def check_devices(cfg: TrainConfig) -> int:
-    """Local devices brax will use. Worlds and batches must split evenly over all devices in use:
-    each device steps num_envs / D worlds and takes batch_size / D samples of every minibatch."""
-    n = jax.local_device_count()
-    if cfg.ppo.max_devices_per_host:
-        n = min(n, cfg.ppo.max_devices_per_host)
-    total = n * jax.process_count()
-    for key in ("num_envs", "batch_size"):
-        value = getattr(cfg.ppo, key)
-        if value % total:
-            raise ValueError(f"ppo.{key} = {value} must be a multiple of the {total} devices in use "
-                             f"({n} per host x {jax.process_count()} hosts)")
-    return n
+def _device(tree, sharding):
+    """A member's host tree as a K = 1 device tree laid out by `sharding`."""
+    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)[None], sharding), tree)
 
 
-def process_folder(out: pathlib.Path) -> pathlib.Path:
-    """Process 0 of a multi-host run writes the run folder; process i > 0 its own `process_i/`."""
-    i = jax.process_index()
-    return out if i == 0 else out / f"process_{i}"
+def _member_shapes(tree):
+    return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), tree)
 
 
-def ppo_kwargs(cfg: TrainConfig, env: LandingEnv) -> dict:
-    p = cfg.ppo
-    return dict(
-        num_envs=p.num_envs, num_eval_envs=p.num_eval_envs, episode_length=cfg.env.episode_steps,
-        unroll_length=p.unroll_length, batch_size=p.batch_size, num_minibatches=p.num_minibatches,
-        num_updates_per_batch=p.num_updates_per_batch, learning_rate=p.learning_rate, entropy_cost=p.entropy_cost,
-        discounting=p.discounting, gae_lambda=p.gae_lambda, clipping_epsilon=p.clipping_epsilon,
-        reward_scaling=p.reward_scaling, max_grad_norm=p.max_grad_norm,
-        normalize_observations=p.normalize_observations, deterministic_eval=p.deterministic_eval,
-        # brax's default (the Python float 0.0) is weak-typed until the first epoch strips it, so
-        # the step-0 evaluation compiled its rollout once more than the later ones
-        normalize_observations_std_eps=np.float32(0.0),
-        max_devices_per_host=p.max_devices_per_host or None,
-        network_factory=make_team_networks(env.n_followers, p.policy_hidden, p.value_hidden),
-        randomization_fn=randomization_fn(env), wrap_env_fn=wrap_for_training,
-    )
+class _Run:
+    """The driver's state between evaluations: position, wall clock, files."""
+
+    def __init__(self, cfg: TrainConfig, out: pathlib.Path, show: bool):
+        self.cfg, self.out = cfg, out
+        self.stages = plan(cfg)
+        self.evals = eval_steps(cfg, self.stages)  # (stage, step) after each interval
+        self.trainer = trainer_for(structure(cfg))
+        self.hyper = self.trainer.put_hyper(hyper_of([cfg]))
+        self.ckpts = Checkpoints(out / "checkpoints", cfg.keep_checkpoints)
+        self.logger: RunLogger | None = None  # opened once `restore` has cut metrics.jsonl back
+        self.done, self.wall0, self.train_s = 0, 0.0, 0.0  # intervals done; seconds before this process
+        self.t0 = time.time()
+        self.last: dict = {}
+        self.show = show
+
+    def wall(self) -> float:
+        return self.wall0 + time.time() - self.t0
+
+    def step(self) -> int:
+        return self.evals[self.done - 1][1] if self.done else 0
+
+    def stage(self) -> int:
+        return self.evals[self.done - 1][0] if self.done else 0
+
+    def fresh(self) -> Carry:
+        ts = self.trainer.init(self.hyper)
+        return self.trainer.start(0, ts, self.hyper)
+
+    def restore(self) -> Carry | None:
+        """The latest checkpoint's carry (its position, wall clock and rows kept), or None."""
+        step = self.ckpts.latest_step()
+        if step is None:
+            keep_rows_until(self.out / "metrics.jsonl", -1)
+            return None
+        meta = self.ckpts.meta(step)
+        self.done, self.wall0, self.train_s = meta["evals_done"], meta["wall_s"], meta["train_s"]
+        shapes = self.trainer.carry_shapes(meta["stage"], self.hyper)
+        ts = self.ckpts.restore(step, _member_shapes(shapes.train))
+        key, env = self.ckpts.restore_run(step, _member_shapes(shapes.key), _member_shapes(shapes.env))
+        rows = keep_rows_until(self.out / "metrics.jsonl", step)
+        self.last = rows[-1] if rows and rows[-1]["step"] == step else {}
+        m = self.trainer.mesh
+        ts = _device(ts, replicated(m))
+        if env is None:  # a multi-process run keeps no worlds: the stage's fresh ones
+            return self.trainer.start(meta["stage"], ts, self.hyper)
+        return Carry(train=ts, env=_device(env, worlds_sharded(m)), key=_device(key, replicated(m)))
+
+    def evaluate(self, stage: int, carry: Carry, progress: Progress, training: dict, save: bool = True) -> None:
+        """Evaluate, log the row, then checkpoint the carry at the current position."""
+        name = self.stages[stage].name
+        with progress.phase(f"evaluating {self.cfg.ppo.num_eval_envs} worlds at {self.step()} env steps"):
+            t0 = time.perf_counter()
+            per_world = jax.device_get(self.trainer.evaluate(stage, carry.train, self.hyper))
+            per_world = {k: np.asarray(v)[0] for k, v in per_world.items()}
+            metrics = eval_summary.summarize(per_world, time.perf_counter() - t0, self.cfg.env)
+        self.last = self.logger.log(self.step(), self.wall(), {**training, **metrics}, stage=name)
+        progress.show_row(self.last)
+        if not save:
+            return
+        state = _host(carry.train)
+        assert env_steps(state) == self.step(), (env_steps(state), self.step())
+        env = _host(carry.env) if jax.process_count() == 1 else None
+        self.ckpts.save(self.step(), state, {"stage": stage, "stage_name": name, "evals_done": self.done,
+                                             "wall_s": self.wall(), "train_s": self.train_s,
+                                             "eval": eval_summary.for_checkpoint(metrics)},
+                        key=_host(carry.key), env=env)
+
+    def close(self):
+        if self.logger is not None:
+            self.logger.close()
+        self.ckpts.close()
 
 
 def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progress: bool = True) -> dict:
     """Train (or continue) the run in `out`; returns the final summary (also final.json)."""
     init_distributed(cfg)
     out = process_folder(pathlib.Path(out))
-    stages = plan(cfg)
     check_devices(cfg)
+    total = total_env_steps(cfg, plan(cfg))
+    if resume and (summary := finished_summary(out, total)) is not None:
+        print(f"{out}: finished already ({total} env steps, final.json); nothing to do", file=sys.stderr)
+        return summary
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         (out / "config.json").write_text(to_json(cfg))
-    ckpts = Checkpoints(out / "checkpoints", cfg.keep_checkpoints)
-    hook = StateHook()
-    position = {"stage": 0, "stage_epoch": 0}
-    if resume and ckpts.latest_step() is not None:
-        step0 = ckpts.latest_step()
-        position = {k: ckpts.meta(step0)[k] for k in ("stage", "stage_epoch")}
-        hook.restore = lambda template: ckpts.restore(step0, template)
-    else:
-        step0 = 0
-    total = sum(s.env_steps(cfg) for s in stages)
-    logger = RunLogger(out, total, step0, show=show_progress)
-    t0 = time.time()
-    last = {}
+    if resume:
+        check_resumable(out)
+    run = _Run(cfg, out, show_progress)
+    progress = Progress(total, 0, show_progress)
+    run.trainer.phase = progress.phase
     try:
-        for si, stage in enumerate(stages):
-            done = position["stage_epoch"] if si == position["stage"] else (stage.epochs if si < position["stage"] else 0)
-            remaining = stage.epochs - done
-            if remaining <= 0:
-                continue
-            env = stage_env(cfg, stage)
-            counter = {"epoch": done}
-
-            def save_checkpoint(step, make_policy, params, _si=si, _counter=counter):
-                state = hook.latest_host()
-                if state is None:
-                    return  # the run's first call: nothing trained yet
-                steps = env_steps(state)
-                if ckpts.latest_step() == steps:
-                    return  # a stage's or a resume's first call: that state is saved already
-                _counter["epoch"] += 1
-                ckpts.save(steps, state, {"stage": _si, "stage_epoch": _counter["epoch"], "stage_name": stages[_si].name})
-
-            def progress(step, metrics, _name=stage.name):
-                nonlocal last
-                if hook.restore is not None:
-                    return  # brax's step-0 evaluation of its fresh parameters, not of the state to restore
-                if hook.latest is not None:  # brax reports 0 at a stage's start; the state knows the run's step
-                    step = env_steps(hook.latest_host())
-                last = logger.log(step, metrics, stage=_name)
-
-            with hook.installed():
-                ppo.train(env, num_timesteps=remaining * stage.steps_per_epoch * cfg.ppo.env_steps_per_training_step,
-                          num_evals=remaining + 1, seed=cfg.seed, progress_fn=progress,
-                          policy_params_fn=save_checkpoint, **ppo_kwargs(cfg, env))
-            if hook.calls == 0:
-                raise RuntimeError("brax did not pass its TrainingState through the hook; see train/state_hook.py")
-            latest = hook.latest_host()
-            hook.restore = lambda template, _s=latest: _s  # hand the state to the next stage
+        carry = run.restore() if resume else None
+        run.logger = RunLogger(out)
+        progress.bar.update(run.step())
+        if carry is None:
+            carry = run.fresh()
+        stage = run.stage()
+        run.trainer.prepare(stage, carry, run.hyper)
+        if run.last.get("step") != run.step():  # the initial evaluation, or one lost with its process
+            run.evaluate(stage, carry, progress, {}, save=run.ckpts.latest_step() != run.step())
+        per_epoch = run.stages[stage].steps_per_epoch * cfg.ppo.env_steps_per_training_step
+        while run.done < len(run.evals):
+            next_stage, _ = run.evals[run.done]
+            if next_stage != stage:
+                stage = next_stage
+                carry = run.trainer.start(stage, carry.train, run.hyper)
+                run.trainer.prepare(stage, carry, run.hyper)
+                per_epoch = run.stages[stage].steps_per_epoch * cfg.ppo.env_steps_per_training_step
+            carry, metrics, seconds = run_interval(run.trainer, stage, carry, run.hyper,
+                                                   lambda: progress.advance(per_epoch))
+            run.done += 1
+            run.train_s += seconds
+            training = member(metrics, 0)
+            training.update({"training/sps": run.stages[stage].steps_per_eval * cfg.ppo.env_steps_per_training_step
+                             / seconds, "training/walltime": run.train_s})
+            run.evaluate(stage, carry, progress, training)
     finally:
-        logger.close()
-        ckpts.close()
-    summary = {"env_steps": logger.step, "wall_s": round(time.time() - t0, 1), "device": jax.devices()[0].device_kind,
-               "final_metrics": {k: v for k, v in last.items() if k.startswith("eval/") or k == "training/sps"}}
+        progress.close()
+        run.close()
+    summary = {"env_steps": run.step(), "wall_s": round(run.wall(), 1), "train_s": round(run.train_s, 1),
+               "device": jax.devices()[0].device_kind, "devices": run.trainer.devices,
+               "final_metrics": {k: v for k, v in run.last.items() if k.startswith("eval/") or k == "training/sps"}}
     (out / "final.json").write_text(json.dumps(summary, indent=2))
-    if (out / "metrics.jsonl").exists():
+    if read_metrics(out / "metrics.jsonl"):
         learning_curve(out)
     return summary

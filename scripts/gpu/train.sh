@@ -1,5 +1,5 @@
 # experiments/gpu.py (B), stopped 30 s before END; the run folder is copied to $OUT/run and its
-# latest checkpoint exported there as policy.npz (readable without this machine's orbax/jax).
+# best checkpoint exported there as policy.npz (readable without this machine's orbax/jax).
 #   END=560 SETS="curriculum.hold_fraction=0 ppo.num_timesteps=20000000" bash scripts/gpu/train.sh
 #   RESUME=1 RUN=runs/gpu bash scripts/gpu/train.sh      # continue it on the same machine
 . scripts/gpu/common.sh
