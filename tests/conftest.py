@@ -40,7 +40,7 @@ def _release_compiled_programs():
     XLA:CPU segfaulted compiling a later test (a clean-clone run, 2 cores, 24 GiB)."""
     yield
     from morpholander_jax.evaluate.rollout import _rollout
-    from morpholander_jax.sweep.run import trainer_for
+    from morpholander_jax.train.run import trainer_for
     _rollout.cache_clear()
     trainer_for.cache_clear()
     jax.clear_caches()
@@ -48,7 +48,7 @@ def _release_compiled_programs():
 
 
 # The longest modules first, so that two xdist workers (pyproject's addopts) finish together.
-_FIRST = ("test_train_run.py", "test_sweep.py", "test_aero.py", "test_env.py", "test_team.py")
+_FIRST = ("test_train_run.py", "test_sweep.py", "test_learning.py", "test_aero.py", "test_env.py", "test_team.py")
 
 
 def pytest_collection_modifyitems(items):

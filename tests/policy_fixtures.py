@@ -1,4 +1,4 @@
-"""Policies and run folders for the export and evaluation tests, built from real brax parts."""
+"""Policies and run folders for the export and evaluation tests, built from the trainer's parts."""
 from __future__ import annotations
 
 import pathlib
@@ -11,23 +11,20 @@ import optax
 from morpholander_jax import policy_numpy
 from morpholander_jax.config import to_json
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
-from morpholander_jax.train import compat
+from brax.training import types
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.ppo import losses as ppo_losses
 from morpholander_jax.train.checkpoint import Checkpoints
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.networks import make_team_networks
-
-compat.install()
-from brax.training import types  # noqa: E402
-from brax.training.acme import running_statistics, specs  # noqa: E402
-from brax.training.agents.ppo import losses as ppo_losses  # noqa: E402
-from brax.training.agents.ppo.train import TrainingState  # noqa: E402
+from morpholander_jax.train.ppo import TrainState
 
 F = 2
 OBS = {"state": (F * 9,), "privileged_state": (F * 15 + 2,)}
 
 
-def fake_run(run: pathlib.Path, seed: int = 0, env_steps: int = 12345) -> tuple[TrainConfig, TrainingState, object]:
-    """A run folder holding config.json and one checkpoint of a freshly initialised TrainingState
+def fake_run(run: pathlib.Path, seed: int = 0, env_steps: int = 12345) -> tuple[TrainConfig, TrainState, object]:
+    """A run folder holding config.json and one checkpoint (no evaluation) of a fresh TrainState
     with a non-trivial (per-follower different) observation normaliser. Returns (cfg, state, nets)."""
     cfg = TrainConfig()
     nets = make_team_networks(F, cfg.ppo.policy_hidden, cfg.ppo.value_hidden)(
@@ -39,12 +36,12 @@ def fake_run(run: pathlib.Path, seed: int = 0, env_steps: int = 12345) -> tuple[
     batch = {"state": 0.5 + scale * jax.random.normal(k_obs, (256, F * 9)),
              "privileged_state": jax.random.normal(k_obs, (256, F * 15 + 2))}
     norm = running_statistics.update(norm, batch)
-    state = TrainingState(optimizer_state=optax.adam(1e-3).init(params), params=params, normalizer_params=norm,
+    state = TrainState(optimizer_state=optax.adam(1e-3).init(params), params=params, normalizer_params=norm,
                           env_steps=types.UInt64(hi=jnp.uint32(0), lo=jnp.uint32(env_steps)))
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.json").write_text(to_json(cfg))
     ckpts = Checkpoints(run / "checkpoints")
-    ckpts.save(env_steps, jax.device_get(state), {"stage": 0, "stage_epoch": 1, "stage_name": "land"})
+    ckpts.save(env_steps, jax.device_get(state), {"stage": 0, "evals_done": 1, "stage_name": "land"})
     ckpts.close()
     return cfg, state, nets
 

@@ -15,7 +15,7 @@ from morpholander_jax.export import export_run
 from morpholander_jax.policy_numpy import NumpyPolicy, PolicyFileError
 from policy_fixtures import F, fake_run, linear_policy
 
-from brax.training.agents.ppo.networks import make_inference_fn  # noqa: E402 (after compat in fixtures)
+from brax.training.agents.ppo.networks import make_inference_fn
 
 ROOT = pathlib.Path(__file__).parent.parent
 

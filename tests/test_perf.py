@@ -1,10 +1,10 @@
-"""The throughput benchmark's configurations are valid brax PPO setups at every world count."""
+"""The throughput benchmark's configurations are valid PPO setups at every world count."""
 import pytest
 
 from morpholander_jax.config import validate
 from morpholander_jax.perf import format_perf, train_config
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.run import plan
+from morpholander_jax.train.plan import plan
 
 
 @pytest.mark.parametrize("worlds", [8, 32, 1024, 4096, 16384])
@@ -12,7 +12,7 @@ def test_train_bench_config_is_valid(worlds):
     cfg = train_config(worlds, 5, TrainConfig())
     validate(cfg)
     stages = plan(cfg)
-    assert [s.name for s in stages] == ["land"] and stages[0].epochs == 2 and stages[0].steps_per_epoch == 5
+    assert [s.name for s in stages] == ["land"] and stages[0].evals == 2 and stages[0].steps_per_eval == 5
     assert cfg.ppo.batch_size * cfg.ppo.num_minibatches == 4 * worlds or worlds < 8
 
 

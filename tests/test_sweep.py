@@ -129,13 +129,13 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
 
 def _first_epoch(directory):
     row = json.loads((directory / "metrics.jsonl").read_text().splitlines()[0])
-    return np.array([row[k] for k in sorted(row) if k.startswith(("episode/", "loss/"))])
+    return np.array([row[k] for k in sorted(row) if k.startswith(("episode/", "training/"))])
 
 
 @pytest.mark.timeout(1500)
 def test_batched_member_trains_as_it_would_alone(swept):
     """Each member trained batched matches the same member trained alone (K=1): the first
-    epoch's episode returns, landing errors and losses agree to 1e-3 while the members differ
+    interval's episode returns, landing errors and losses agree to 1e-3 while the members differ
     from one another by far more; after training, each member's policy is nearer its lone twin
     than any other member. Exact equality is not expected: batching reassociates float sums in
     MJX's solver and the matmuls, and contact dynamics amplify that over the episodes."""

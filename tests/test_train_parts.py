@@ -1,9 +1,9 @@
-"""Training pieces without a training run: jax compatibility, the shared team policy, the
-curriculum plan, config round trips and the CLI's bad-input errors."""
+"""Training pieces without a training run: the shared team policy, the plan, checkpoint
+selection (best and latest), the evaluation's landing score, config round trips and the CLI's
+bad-input errors."""
 import json
 import subprocess
 import sys
-import types
 
 import jax
 import jax.numpy as jnp
@@ -12,34 +12,12 @@ import pytest
 from brax.training.acme import running_statistics
 
 from morpholander_jax.config import ConfigError, from_dict, override, to_dict, validate
-from morpholander_jax.train import compat
+from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.train.checkpoint import Checkpoints, parse_selection, rank
 from morpholander_jax.train.config import TrainConfig
+from morpholander_jax.train.eval_summary import landing_score_cm, summarize
 from morpholander_jax.train.networks import make_team_networks, pooled_normalizer
-from morpholander_jax.train.run import plan
-
-
-def test_device_put_replicated_matches_jax():
-    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": (jnp.int32(4),)}
-    ours = compat.device_put_replicated(tree, jax.local_devices())
-    n = jax.local_device_count()
-    assert ours["a"].shape == (n, 2, 3) and ours["b"][0].shape == (n,)
-    if hasattr(jax, "device_put_replicated"):
-        ref = jax.device_put_replicated(tree, jax.local_devices())
-        for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(ref)):
-            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    # works under pmap like the original, and is laid out as brax's pmap returns its outputs
-    out = jax.pmap(lambda t: t["a"].sum())(ours)
-    np.testing.assert_allclose(np.asarray(out), 15.0)
-    same = jax.pmap(lambda t: t, axis_name=compat.AXIS)(ours)
-    assert all(x.sharding == y.sharding for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(same)))
-
-
-def test_install_only_where_missing():
-    present = types.SimpleNamespace(device_put_replicated=len)
-    assert compat.install(present) is False and present.device_put_replicated is len
-    missing = types.SimpleNamespace()
-    assert compat.install(missing) is True and missing.device_put_replicated is compat.device_put_replicated
-    assert hasattr(jax, "device_put_replicated")  # installed on jax >= 0.10 by train.run, native before
+from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
 
 
 def _networks(F=2):
@@ -75,17 +53,76 @@ def test_pooled_normalizer_by_hand():
     np.testing.assert_allclose(pooled.std, np.sqrt((1 + 4) / 2 + 1.0), rtol=1e-6)  # + spread of the means
 
 
-def test_plan_splits_epochs_and_steps():
+def test_plan_splits_intervals_epochs_and_steps():
     cfg = override(TrainConfig(), ["ppo.num_timesteps=100000", "ppo.num_evals=6", "curriculum.hold_fraction=0.2",
                                    "ppo.batch_size=64", "ppo.num_minibatches=4", "ppo.unroll_length=20",
                                    "ppo.num_envs=64"])
     stages = plan(cfg)
-    assert [s.name for s in stages] == ["hold", "land"] and [s.epochs for s in stages] == [1, 4]
     per = 64 * 4 * 20
-    assert stages[0].steps_per_epoch == -(-20000 // per) and stages[1].steps_per_epoch == -(-80000 // (4 * per))
-    assert sum(s.env_steps(cfg) for s in stages) >= 100000
+    assert [s.name for s in stages] == ["hold", "land"] and [s.evals for s in stages] == [1, 4]
+    assert stages[0].steps_per_eval == -(-20000 // per) == 4 and stages[1].steps_per_eval == -(-80000 // (4 * per)) == 4
+    # an interval splits into equal epochs (the bar moves per epoch), at most 8
+    assert [(s.epochs_per_eval, s.steps_per_epoch) for s in stages] == [(4, 1), (4, 1)]
+    assert total_env_steps(cfg, stages) >= 100000
+    assert eval_steps(cfg, stages) == [(0, 4 * per), (1, 8 * per), (1, 12 * per), (1, 16 * per), (1, 20 * per)]
     only = plan(override(cfg, ["curriculum.hold_fraction=0"]))
-    assert [s.name for s in only] == ["land"] and only[0].epochs == 5
+    assert [s.name for s in only] == ["land"] and only[0].evals == 5
+    cpu = plan(override(TrainConfig(), ["ppo.num_timesteps=256000", "ppo.num_evals=5", "ppo.num_envs=32",
+                                        "ppo.batch_size=32", "ppo.unroll_length=10", "curriculum.hold_fraction=0"]))
+    assert [(s.evals, s.epochs_per_eval, s.steps_per_epoch) for s in cpu] == [(4, 5, 10)]  # 50 = 5 x 10
+    with pytest.raises(ValueError, match="fewer evaluation intervals than curriculum stages"):
+        plan(override(cfg, ["ppo.num_evals=2"]))
+
+
+def _save(ck, step, stage, landed, score):
+    state = {"params": {"w": np.full(2, step, np.float32)}}
+    ck.save(step, state, {"stage": stage, "evals_done": 0, "eval": None if landed is None else
+                          {"landed_fraction": landed, "landing_score_cm": score}})
+
+
+def test_checkpoints_keep_the_latest_and_the_best(tmp_path):
+    """The best is kept past `keep`; it ranks by stage, then landed, then the landing score."""
+    ck = Checkpoints(tmp_path / "c", keep=2)
+    _save(ck, 0, 0, 0.0, 150.0)
+    _save(ck, 10, 0, 0.0, 40.0)  # the best while in stage 0
+    _save(ck, 20, 1, 0.0, 90.0)  # a later stage outranks it
+    _save(ck, 30, 1, 0.0, 60.0)
+    _save(ck, 40, 1, 0.5, 80.0)  # more landed outranks a lower score
+    _save(ck, 50, 1, 0.5, 85.0)
+    _save(ck, 60, 1, 0.25, float("nan"))
+    assert ck.steps() == [40, 50, 60] and ck.best_step() == 40
+    assert ck.select("best")[0] == 40 and "best of 3" in ck.select("best")[1] and "0.50 landed" in ck.select("best")[1]
+    assert ck.select("latest") == (60, "latest") and ck.select(50) == (50, "step 50")
+    with pytest.raises(ValueError, match="no checkpoint at step 7"):
+        ck.select(7)
+    np.testing.assert_array_equal(ck.restore(40)["params"]["w"], [40, 40])
+    ck.close()
+    unevaluated = Checkpoints(tmp_path / "u")
+    _save(unevaluated, 5, 0, None, None)
+    assert unevaluated.select("best") == (5, "latest (no checkpoint has an evaluation)")
+    unevaluated.close()
+
+
+def test_rank_and_selection_parsing():
+    assert rank({"stage": 0}) is None
+    assert rank({"stage": 1, "eval": {"landed_fraction": 0.0, "landing_score_cm": 10.0}}) > \
+        rank({"stage": 0, "eval": {"landed_fraction": 1.0, "landing_score_cm": 1.0}})
+    assert parse_selection("best") == "best" and parse_selection("latest") == "latest" and parse_selection("640") == 640
+    for bad in ("worst", "-1", "1.5"):
+        with pytest.raises(ValueError, match="--checkpoint must be best, latest or an env step"):
+            parse_selection(bad)
+
+
+def test_landing_score_counts_a_crash_at_the_edge():
+    env = EnvConfig()
+    per_world = {"crash": np.array([0.0, 1.0, 0.0]), "blowup": np.array([0.0, 0.0, 1.0]),
+                 "landing_error_cm": np.array([12.0, 3.0, 4.0]), "landed_fraction": np.array([0.5, 0.0, 0.0]),
+                 "reward": np.array([1.0, 2.0, 3.0]), "episode_steps": np.array([400.0, 100.0, 50.0])}
+    np.testing.assert_allclose(landing_score_cm(per_world, env), [12.0, 158.0, 158.0])
+    m = summarize(per_world, 2.0, env)
+    assert m["eval/episode_reward"] == 2.0 and m["eval/episode_reward_std"] == pytest.approx(np.std([1, 2, 3]))
+    assert m["eval/episode_landing_error_cm"] == pytest.approx(19 / 3) and m["eval/avg_episode_length"] == 550 / 3
+    assert m["eval/landing_score_cm"] == pytest.approx(328 / 3) and m["eval/sps"] == 3 * env.episode_steps / 2.0
 
 
 def test_config_json_round_trip():
@@ -123,3 +160,28 @@ def test_cli_train_bad_input_exits_2_and_writes_nothing(tmp_path, args, message)
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("morpholander_jax train: error:") and message in last
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["export", "eval"])
+def test_cli_bad_checkpoint_exits_2_and_writes_nothing(tmp_path, capsys, command):
+    from policy_fixtures import fake_run
+
+    from morpholander_jax.cli import main
+
+    def exits_2(args, message):
+        try:
+            status = main(args)
+        except SystemExit as exc:  # argparse
+            status = exc.code
+        err = capsys.readouterr().err
+        assert status == 2 and err.count("\n") == 1, err
+        assert err.startswith(f"morpholander_jax {command}: error:") and message in err, err
+
+    run = tmp_path / "run"
+    fake_run(run)
+    before = sorted(p.name for p in run.iterdir())
+    target = ["--run", str(run)] if command == "export" else ["--policy", str(run), "--out", str(tmp_path / "e")]
+    exits_2([command, *target, "--checkpoint", "worst"], "must be best, latest or an env step")
+    exits_2([command, *target, "--checkpoint", "7"], "no checkpoint at step 7 (have [12345])")
+    exits_2([command, "--run" if command == "export" else "--policy", str(tmp_path / "none")], "none")
+    assert sorted(p.name for p in run.iterdir()) == before and not (tmp_path / "e").exists()

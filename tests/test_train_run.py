@@ -1,9 +1,12 @@
-"""Real brax PPO runs on CPU: learning, determinism, and resume after SIGKILL.
+"""`train` runs on CPU, all of one tiny configuration: the run folder, one compile per program,
+best and latest checkpoints, a finished run left alone, and SIGKILL + resume continuing exactly.
 
-One tiny configuration serves determinism and resume, in one test (with MORPHOLANDER_JAX_CACHE
-set, the persistent compilation cache then compiles it once: tests/conftest.py).
+One uninterrupted run (`run_a`, in this process) is the reference. The kill test resumes a copy
+cut back to an early checkpoint in a subprocess, kills that process after its next checkpoint,
+and finishes the run in this process, whose programs are compiled already.
 """
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,112 +18,181 @@ import pytest
 from conftest import cache_env
 
 from morpholander_jax.config import override
-from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.policy_numpy import NumpyPolicy
+from morpholander_jax.train import run as train_run
+from morpholander_jax.train.checkpoint import Checkpoints, rank
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.logger import RunLogger, read_metrics
-from morpholander_jax.train.run import plan, train
+from morpholander_jax.train.logger import read_metrics
+from morpholander_jax.train.plan import eval_steps, plan
 
-TINY = ["ppo.num_envs=8", "ppo.batch_size=8", "ppo.num_minibatches=2", "ppo.unroll_length=10",
-        "ppo.num_updates_per_batch=1", "ppo.num_evals=4", "ppo.num_eval_envs=4", "ppo.num_timesteps=960",
-        "env.task.episode_s=1.0", "curriculum.hold_fraction=0", "ppo.policy_hidden=(16,)", "ppo.value_hidden=(32,)"]
-# Stage 1 (position hold) only: the quickest signal. Measured on 2 CPU cores with this seed:
-# eval return -58.9 at step 0 -> -51.1 at 28160 steps; its distance term (the summed distance to
-# the hover point) -51.5 -> -42.2. The end-of-episode horizontal error (22.1 -> 24.2 cm, std 5 cm
-# over 16 episodes) is too noisy at this size to test.
-LEARN = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.unroll_length=10",
-         "ppo.num_updates_per_batch=8", "ppo.num_evals=3", "ppo.num_eval_envs=16", "ppo.num_timesteps=28160",
-         "env.task.episode_s=2.0", "env.task.start_distance=0.6", "curriculum.hold_fraction=1",
-         "ppo.learning_rate=1e-3"]
+# 8 worlds, 0.5 s episodes, 5 intervals of 2 epochs of 1 training step (80 env steps each)
+TINY = ["ppo.num_envs=8", "ppo.batch_size=8", "ppo.num_minibatches=2", "ppo.unroll_length=5",
+        "ppo.num_updates_per_batch=1", "ppo.num_evals=6", "ppo.num_eval_envs=4", "ppo.num_timesteps=800",
+        "env.task.episode_s=0.5", "curriculum.hold_fraction=0", "ppo.policy_hidden=(16,)", "ppo.value_hidden=(32,)",
+        "keep_checkpoints=6"]
+CFG = override(TrainConfig(), TINY)
+STEPS = [0] + [s for _, s in eval_steps(CFG, plan(CFG))]
+SETS = [a for item in TINY for a in ("--set", item)]
 
 
-@pytest.mark.timeout(1200)
-def test_ppo_reward_rises(tmp_path, monkeypatch):
-    """Learning, and no recompiles: one compile of the training epoch and of the evaluation
-    rollout (brax compiled each twice before train/state_hook.py gave their inputs one layout)."""
-    logged, compiles = [], []
-    log = RunLogger.log
-    monkeypatch.setattr(RunLogger, "log", lambda self, *a, **k: logged.append(time.perf_counter()) or log(self, *a, **k))
+def _cli(*args):
+    return subprocess.Popen([sys.executable, "-m", "morpholander_jax", "train", "--no-progress", *args],
+                            env=cache_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _files(run):
+    """path -> (size, mtime) of everything in a run folder."""
+    return {str(p.relative_to(run)): (p.stat().st_size, p.stat().st_mtime_ns) for p in run.rglob("*") if p.is_file()}
+
+
+def _state(run, step):
+    ck = Checkpoints(run / "checkpoints")
+    try:
+        return ck.restore(step)
+    finally:
+        ck.close()
+
+
+def _same(a, b):
+    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+
+
+@pytest.fixture(scope="module")
+def run_a(tmp_path_factory):
+    """The reference run, with the backend compiles it caused and when each interval ended."""
+    out = tmp_path_factory.mktemp("a") / "run"
+    compiles, intervals = [], []
 
     def on_duration(event, duration, fun_name="", **_):
         if event == "/jax/core/compile/backend_compile_duration":
             compiles.append((time.perf_counter(), fun_name, duration))
 
+    original = train_run.run_interval
+
+    def timed(*args, **kwargs):
+        result = original(*args, **kwargs)
+        intervals.append(time.perf_counter())
+        return result
+
     jax.monitoring.register_event_duration_secs_listener(on_duration)
+    train_run.run_interval = timed
     try:
-        summary = train(override(TrainConfig(), LEARN), tmp_path / "learn", show_progress=False)
+        summary = train_run.train(CFG, out, show_progress=False)
     finally:
+        train_run.run_interval = original
         jax.monitoring.unregister_event_duration_listener(on_duration)
-    assert len(logged) == 3  # step 0, then two epochs
-    assert max((d for t, _, d in compiles if t > logged[1]), default=0.0) < 5.0, compiles  # epoch two compiles nothing
-    assert sum("generate_eval_unroll" in name for _, name, _ in compiles) == 1, compiles
-    rows = [r for r in read_metrics(tmp_path / "learn" / "metrics.jsonl") if "eval/episode_reward" in r]
-    first, last = rows[0]["eval/episode_reward"], rows[-1]["eval/episode_reward"]
-    assert last > first + 0.1 * abs(first), (first, last)
-    near0, near1 = rows[0]["eval/episode_reward/distance"], rows[-1]["eval/episode_reward/distance"]
-    assert near1 > near0 + 0.1 * abs(near0), (near0, near1)
-    assert summary["env_steps"] >= 28160
-    assert (tmp_path / "learn" / "learning_curve.png").stat().st_size > 0
-    assert json.loads((tmp_path / "learn" / "config.json").read_text())["ppo"]["num_envs"] == 32
-    assert any((tmp_path / "learn" / "tensorboard").iterdir())
+    return out, summary, compiles, intervals
 
 
-def _cli(out, *extra):
-    env = cache_env()
-    args = [sys.executable, "-m", "morpholander_jax", "train", "--no-progress", *extra]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def test_run_folder_holds_config_metrics_checkpoints_and_summary(run_a):
+    out, summary, _, _ = run_a
+    rows = read_metrics(out / "metrics.jsonl")
+    assert [r["step"] for r in rows] == STEPS  # one row per evaluation, the initial one included
+    for key in ("eval/episode_reward", "eval/episode_landing_error_cm", "eval/episode_crash",
+                "eval/episode_landed_fraction", "eval/episode_reward/distance", "eval/landing_score_cm",
+                "eval/episode_reward_std", "eval/avg_episode_length"):
+        assert all(np.isfinite(r[key]) for r in rows), key
+    assert "training/sps" not in rows[0] and all(r["training/sps"] > 0 and "training/total_loss" in r
+                                                 and "episode/sum_reward" in r for r in rows[1:])
+    assert all(a["wall_s"] < b["wall_s"] for a, b in zip(rows, rows[1:]))
+    assert summary["env_steps"] == STEPS[-1] == json.loads((out / "final.json").read_text())["env_steps"]
+    assert summary["final_metrics"]["eval/episode_reward"] == rows[-1]["eval/episode_reward"]
+    assert json.loads((out / "config.json").read_text())["ppo"]["num_envs"] == 8
+    assert (out / "learning_curve.png").stat().st_size > 0 and any((out / "tensorboard").iterdir())
+    ck = Checkpoints(out / "checkpoints")
+    assert ck.steps() == STEPS
+    meta = ck.meta(STEPS[-1])
+    assert meta["evals_done"] == len(STEPS) - 1 and meta["env_saved"] and meta["wall_s"] > 0
+    counts = [int(np.asarray(x).max()) for x in jax.tree.leaves(ck.restore(STEPS[-1])["optimizer_state"])
+              if np.asarray(x).dtype == np.int32 and np.asarray(x).ndim == 0]
+    p = CFG.ppo  # adam's step count: every minibatch of every training step
+    assert max(counts) == STEPS[-1] // p.env_steps_per_training_step * p.num_updates_per_batch * p.num_minibatches
+    ck.close()
 
 
-@pytest.mark.timeout(1800)
-def test_same_seed_same_parameters_and_resume_after_sigkill(tmp_path):
-    """Two processes train one config and seed at once (the machine's two cores): run `a` to the
-    end, run `b` until its first checkpoint, then SIGKILL and `--resume`. Determinism: both wrote
-    the same parameters, normaliser and optimizer state at that step. Resume: `b` continues from
-    its checkpoint to the end, and every checkpoint restores. (brax's compiled programs stay
-    mapped in the process that made them, and a suite that trained three times in one process
-    segfaulted in XLA:CPU, so each run has its own process.)"""
-    sets = [a for item in TINY for a in ("--set", item)]
-    a_out, out = tmp_path / "a", tmp_path / "b"
-    run_a = _cli(a_out, "--config", "experiments/cpu.py", "--out", str(a_out), *sets)
-    proc = _cli(out, "--config", "experiments/cpu.py", "--out", str(out), *sets)
-    ckdir = out / "checkpoints"
+def test_every_program_compiles_once(run_a):
+    """init, reset, epoch and evaluation compile before the first interval ends; nothing after."""
+    _, _, compiles, intervals = run_a
+    assert len(intervals) == len(STEPS) - 1
+    late = [(name, d) for t, name, d in compiles if t > intervals[0]]
+    assert not late, late
+    assert sum(d for _, _, d in compiles) > 1.0  # the listener saw the compiles
+
+
+def test_best_checkpoint_is_the_best_evaluation(run_a):
+    out, _, _, _ = run_a
+    rows = read_metrics(out / "metrics.jsonl")
+    ranked = [(rank({"stage": 0, "eval": {"landed_fraction": r["eval/episode_landed_fraction"],
+                                          "landing_score_cm": r["eval/landing_score_cm"]}}), r["step"]) for r in rows]
+    ck = Checkpoints(out / "checkpoints")
+    assert ck.best_step() == max(ranked)[1]
+    ck.close()
+
+
+def test_export_takes_best_by_default_and_says_so(run_a, tmp_path):
+    out, _, _, _ = run_a
+    best = Checkpoints(out / "checkpoints").best_step()
+    for extra, step, said in (([], best, "best of 6 by evaluation"), (["--checkpoint", "latest"], STEPS[-1], "latest"),
+                              (["--checkpoint", str(STEPS[1])], STEPS[1], f"step {STEPS[1]}")):
+        npz = tmp_path / f"p{step}.npz"
+        done = subprocess.run([sys.executable, "-m", "morpholander_jax", "export", "--run", str(out), "--out", str(npz),
+                               "--no-onnx", *extra], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert f"(checkpoint {step}: {said}" in done.stdout
+        assert NumpyPolicy.load(npz).header["source"]["checkpoint"] == step
+
+
+def test_resume_of_a_finished_run_changes_nothing(run_a):
+    out, summary, _, _ = run_a
+    before = _files(out)
+    done = _cli("--resume", str(out))
+    log, _ = done.communicate(timeout=300)
+    assert done.returncode == 0, log
+    assert "finished already at 800 env steps" in log
+    assert train_run.train(CFG, out, resume=True, show_progress=False) == json.loads((out / "final.json").read_text())
+    assert _files(out) == before
+
+
+@pytest.mark.timeout(1500)
+def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
+    """A copy of the run cut back to its checkpoint at STEPS[1] (with the row of STEPS[2] logged
+    but not checkpointed, as a kill between the two leaves it) resumes in a subprocess, which is
+    SIGKILLed once it saved STEPS[3]; this process finishes it. Each checkpoint equals the
+    uninterrupted run's bit for bit, every evaluation has one row, and wall_s adds up."""
+    out_a, summary_a, _, _ = run_a
+    out = tmp_path / "b"
+    shutil.copytree(out_a, out)
+    ck = Checkpoints(out / "checkpoints")
+    for s in STEPS[2:]:
+        ck._manager.delete(s)
+    ck.close()
+    (out / "final.json").unlink()
+    rows_a = read_metrics(out_a / "metrics.jsonl")
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows_a[:3]))
+
+    proc = _cli("--resume", str(out))
     deadline = time.time() + 1200
-    while time.time() < deadline and proc.poll() is None:
-        if ckdir.exists() and [p for p in ckdir.iterdir() if p.name.isdigit()]:
-            break
-        time.sleep(0.5)
+    while time.time() < deadline and proc.poll() is None and not (out / "checkpoints" / str(STEPS[3])).exists():
+        time.sleep(0.1)
     assert proc.poll() is None, proc.stdout.read()
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    first = Checkpoints(ckdir).steps()
-    assert first and not (out / "final.json").exists()
+    log = proc.stdout.read()
+    assert "compiling the training epoch (land)" in log  # the phases are told apart
+    assert not (out / "final.json").exists()
+    for s in STEPS[:4]:  # the other process computed what this one did
+        assert _same(_state(out, s), _state(out_a, s)), s
 
-    resumed = _cli(out, "--resume", str(out))
-    log, _ = resumed.communicate(timeout=1200)
-    assert resumed.returncode == 0, log
-    log_a, _ = run_a.communicate(timeout=1200)
-    assert run_a.returncode == 0, log_a[-3000:]
-
-    cfg = override(TrainConfig(), TINY)
-    total = sum(s.env_steps(cfg) for s in plan(cfg))
-    ck_a, ck = Checkpoints(a_out / "checkpoints"), Checkpoints(ckdir)
-    assert ck_a.latest_step() == total
-    for x, y in zip(jax.tree.leaves(ck_a.restore(first[0])), jax.tree.leaves(ck.restore(first[0]))):
-        np.testing.assert_array_equal(x, y)
-    ck_a.close()
-
-    steps = ck.steps()
-    assert steps[-1] == total and steps[0] >= first[0] and len(steps) >= 2
-    for s in steps:  # every checkpoint restores, with a consistent position in the plan
-        state, meta = ck.restore(s), ck.meta(s)
-        assert meta["env_steps"] == s and meta["stage_epoch"] >= 1
-        assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(state["params"]))
-    # the optimizer state continued: Adam's step count equals the training steps done
-    counts = [int(np.asarray(x).max()) for x in jax.tree.leaves(ck.restore(steps[-1])["optimizer_state"])
-              if np.asarray(x).dtype == np.int32 and np.asarray(x).ndim == 0]
-    p = cfg.ppo
-    assert counts and max(counts) == total // p.env_steps_per_training_step * p.num_updates_per_batch * p.num_minibatches
+    summary = train_run.train(CFG, out, resume=True, show_progress=False)
+    assert _same(_state(out, STEPS[-1]), _state(out_a, STEPS[-1]))
     rows = read_metrics(out / "metrics.jsonl")
-    assert rows[-1]["step"] == total and json.loads((out / "final.json").read_text())["env_steps"] == total
-    # only the run's first row is brax's step-0 evaluation: the resumed process's one (of fresh
-    # parameters, not the restored ones) is not logged
-    assert "training/sps" not in rows[0] and all("training/sps" in r for r in rows[1:])
+    assert [r["step"] for r in rows] == STEPS
+    for r, ra in zip(rows, rows_a):
+        assert {k: v for k, v in r.items() if k.startswith("eval/episode")} == \
+            {k: v for k, v in ra.items() if k.startswith("eval/episode")}
+        assert r.get("training/total_loss") == ra.get("training/total_loss")
+    ck = Checkpoints(out / "checkpoints")
+    assert summary["wall_s"] >= ck.meta(STEPS[3])["wall_s"] > ck.meta(STEPS[1])["wall_s"]
+    ck.close()
+    assert all(a["wall_s"] < b["wall_s"] for a, b in zip(rows, rows[1:]))
+    assert summary["final_metrics"]["eval/episode_reward"] == summary_a["final_metrics"]["eval/episode_reward"]
