@@ -166,8 +166,20 @@ class Trainer:
         return jax.lax.dynamic_slice_in_dim(keys, jax.lax.axis_index(WORLDS) * n, n)
 
     def _randomization(self, stage: int, world_keys: jax.Array):
-        """brax's randomization_fn for this device's worlds of `world_keys` [W, 2]."""
-        return functools.partial(randomization_fn(self._envs[stage]), rng=self._local(world_keys))
+        """brax's randomization_fn for this device's slice of the worlds of `world_keys` [W, 2].
+        Every world is drawn and the slice kept, so that what a world gets (its terrain, masses,
+        lags, and in `mix` whether it is rough) depends on its global index only."""
+        rand = randomization_fn(self._envs[stage])
+        n = world_keys.shape[0] // self.devices
+        offset = jax.lax.axis_index(WORLDS) * n
+
+        def local(model):
+            batched, axes = rand(model, world_keys)
+            mine = jax.tree.map(lambda a, x: x if a is None else jax.lax.dynamic_slice_in_dim(x, offset, n, axis=a),
+                                axes, batched, is_leaf=lambda a: a is None)
+            return mine, axes
+
+        return local
 
     def _train_env(self, stage: int, hyper: Hyper):
         """The member's training worlds on this device, auto-resetting (envs/wrappers.py)."""
