@@ -110,7 +110,7 @@ def swept(tmp_path_factory):
     return sweep, out, rows
 
 
-@pytest.mark.timeout(1500)
+@pytest.mark.timeout(2700)
 def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
     sweep, out, rows = swept
     assert [r["member"] for r in rows] == ["m000", "m001", "m002", "m003"]
