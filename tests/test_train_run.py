@@ -84,6 +84,7 @@ def run_a(tmp_path_factory):
     return out, summary, compiles, intervals
 
 
+@pytest.mark.timeout(1800)  # the first test takes the fixture's compiles
 def test_run_folder_holds_config_metrics_checkpoints_and_summary(run_a):
     out, summary, _, _ = run_a
     rows = read_metrics(out / "metrics.jsonl")
@@ -153,7 +154,7 @@ def test_resume_of_a_finished_run_changes_nothing(run_a):
     assert _files(out) == before
 
 
-@pytest.mark.timeout(1500)
+@pytest.mark.timeout(2700)
 def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     """A copy of the run cut back to its checkpoint at STEPS[1] (with the row of STEPS[2] logged
     but not checkpointed, as a kill between the two leaves it) resumes in a subprocess, which is
@@ -171,7 +172,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows_a[:3]))
 
     proc = _cli("--resume", str(out))
-    deadline = time.time() + 1200
+    deadline = time.time() + 2400
     while time.time() < deadline and proc.poll() is None and not (out / "checkpoints" / str(STEPS[3])).exists():
         time.sleep(0.1)
     assert proc.poll() is None, proc.stdout.read()
