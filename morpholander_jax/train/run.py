@@ -77,8 +77,12 @@ def _host(tree):
 
 
 def _device(tree, sharding):
-    """A member's host tree as a K = 1 device tree laid out by `sharding`."""
-    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)[None], sharding), tree)
+    """A member's host tree as a K = 1 device tree laid out by `sharding`; an empty leaf
+    replicated, as the programs lay out their empty outputs (and so expect them back)."""
+    def put(x):
+        x = np.asarray(x)[None]
+        return jax.device_put(x, sharding if x.size else replicated(sharding.mesh))
+    return jax.tree.map(put, tree)
 
 
 def _member_shapes(tree):
