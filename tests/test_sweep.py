@@ -129,7 +129,9 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
 
 def _first_epoch(directory):
     row = json.loads((directory / "metrics.jsonl").read_text().splitlines()[0])
-    return np.array([row[k] for k in sorted(row) if k.startswith(("episode/", "training/"))])
+    # not training/kl_mean: the KL of each update (about 150 in this tiny config) amplifies the
+    # float reassociation of batching well past 1e-3
+    return np.array([row[k] for k in sorted(row) if k.startswith(("episode/", "training/")) and k != "training/kl_mean"])
 
 
 @pytest.mark.timeout(1500)
