@@ -1,6 +1,6 @@
 # Several variants of one experiment config trained at once on one GPU, one process each with an
 # equal share of the GPU's memory (at a few thousand worlds one run leaves most of the GPU idle),
-# then each exported (every kept checkpoint as policy_<env steps>.npz, the latest as policy.npz)
+# then each exported (every kept checkpoint as policy_<env steps>.npz, the best as policy.npz)
 # and evaluated with the paper's protocol (all three experiments, 16 trials, no videos).
 #   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=experiments/gpu.py \
 #     END=580 EVAL_S=150 bash scripts/gpu/variants.sh
