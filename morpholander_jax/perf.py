@@ -35,7 +35,9 @@ def _memory() -> float | None:
     return None if peak is None else peak / 2 ** 30
 
 
-def bench_env(cfg: EnvConfig, worlds: int, steps: int = 100, seed: int = 0) -> dict:
+def bench_env(cfg: EnvConfig, worlds: int, steps: int = 100, seed: int = 0, unroll_length: int = 10) -> dict:
+    """The wrapped env's steps/s under random actions, its pool of fresh starts refreshed every
+    `unroll_length` steps as the trainer does (`steps` rounded up to whole unrolls)."""
     env = LandingEnv(cfg)
     rand = randomization_fn(env)
     key = jax.random.PRNGKey(seed)
@@ -43,11 +45,17 @@ def bench_env(cfg: EnvConfig, worlds: int, steps: int = 100, seed: int = 0) -> d
                                 randomization_fn=lambda sys: rand(sys, jax.random.split(key, worlds)))
     state = jax.jit(wrapped.reset)(jax.random.split(key, worlds))
 
+    unrolls = -(-steps // unroll_length)
+    steps = unrolls * unroll_length
+
     def run(state, key):
         def body(s, k):
             a = jax.random.uniform(k, (worlds, env.action_size), minval=-1.0, maxval=1.0)
             return wrapped.step(s, a), None
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
+
+        def unroll(s, k):
+            return jax.lax.scan(body, wrapped.refresh(s), jax.random.split(k, unroll_length))[0], None
+        return jax.lax.scan(unroll, state, jax.random.split(key, unrolls))[0]
 
     t0 = time.perf_counter()
     compiled = jax.jit(run).lower(state, key).compile()

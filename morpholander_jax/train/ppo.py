@@ -12,7 +12,8 @@ other input layouts fails instead of recompiling):
   init(hyper) -> TrainState [K]
   start(stage, train, hyper) -> Carry [K]: the stage's fresh worlds
   epoch(stage, carry, hyper) -> (Carry, metrics [K]): `steps_per_epoch` PPO training steps,
-      each `unrolls` x `generate_unroll` of unroll_length steps, the normaliser update,
+      each `unrolls` x (a new pool of fresh starts, then `generate_unroll` of unroll_length
+      steps), the normaliser update,
       num_updates_per_batch passes of num_minibatches minibatches (GAE inside brax's
       `compute_ppo_loss`), clipped adam; the carry is donated
   evaluate(stage, train, hyper) -> per-world episode sums [K, num_eval_envs]: one episode of
@@ -249,6 +250,7 @@ class Trainer:
             def unroll(uc, _):
                 s, k = uc
                 k, k_next = jax.random.split(k)
+                s = env.refresh(s)  # this unroll's fresh starts for the worlds that finish (envs/wrappers.py)
                 s, data = acting.generate_unroll(env, s, policy, k, p.unroll_length, extra_fields=EXTRA_FIELDS)
                 return (s, k_next), data
 
