@@ -9,11 +9,12 @@ comma := ,
 WORLDS ?= 1,16,64,256
 BENCH_FLAGS ?=
 RUN ?= runs/default
-# CONFIG empty: experiments/gpu.py on a GPU, experiments/cpu.py otherwise.
+# CONFIG: an experiment file, or a shipped one's name (morpholander_jax/experiments/: cpu, gpu, gpu_aero);
+# empty: gpu on a GPU, cpu otherwise.
 CONFIG ?=
 SET ?=
 
-SWEEP ?= experiments/sweep_cpu.py
+SWEEP ?= morpholander_jax/experiments/sweep_cpu.py
 SWEEP_OUT ?= runs/sweep_cpu
 TRIALS ?= 16
 EXPERIMENT ?= all

@@ -13,7 +13,7 @@ import sys
 from morpholander_jax.config import ConfigError, override, to_json, validate
 
 
-SWEEP_HELP = """Train every member of a sweep (experiments/sweep_*.py: grid, random draws, seeds),
+SWEEP_HELP = """Train every member of a sweep (an experiment file defining SWEEP: grid, random draws, seeds),
 evaluate each with the eval protocol, and write sweep.csv, sweep.md and sweep.png.
 
 Batched keys (members differing only in these train together, vmapped in one XLA program):
@@ -52,6 +52,12 @@ def _positive(cast):
     return parse
 
 
+def _shipped(kind: str) -> str:
+    """The shipped experiment names of `kind` ("train" or "sweep"), for --config's help."""
+    from morpholander_jax.experiments import shipped_names
+    return ", ".join(n for n in shipped_names() if n.startswith("sweep_") == (kind == "sweep"))
+
+
 def _batched_keys() -> str:
     from morpholander_jax.train.config import BATCHED_KEYS  # jax-free: keeps --help fast
     return ", ".join(BATCHED_KEYS)
@@ -75,15 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also where a tick's time goes: bare mjx.step, without contacts, without constraints, 1 solver iteration")
     b.add_argument("--env", action="store_true", help="also the landing env's steps/s (randomized worlds, random actions)")
     b.add_argument("--train", action="store_true",
-                   help="also brax PPO's sustained env steps/s and training compile time (experiments/gpu.py's task)")
+                   help="also brax PPO's sustained env steps/s and training compile time (the gpu experiment's task)")
     b.add_argument("--train-steps", type=_positive(int), default=5, help="training steps per timed PPO epoch")
     d = sub.add_parser("demo", parents=[common], help="scripted landing on uneven terrain, with plots")
     d.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
     d.add_argument("--seconds", type=_positive(float), default=10.0)
     d.add_argument("--seed", type=int, default=0)
-    t = sub.add_parser("train", help="train the follower policy with brax PPO (see experiments/)")
+    t = sub.add_parser("train", help="train the follower policy with brax PPO (see morpholander_jax/experiments/)")
     t.add_argument("--config", type=pathlib.Path, default=None,
-                   help="experiment file defining CONFIG (default: experiments/gpu.py on a GPU, else cpu.py)")
+                   help=f"experiment file defining CONFIG, or a shipped experiment's name ({_shipped('train')}); "
+                        "default: gpu on a GPU, else cpu")
     t.add_argument("--out", type=pathlib.Path, default=None, help="run folder (default runs/<config name>)")
     t.add_argument("--set", **_SET,
                    help="override a TrainConfig field, dotted (e.g. ppo.num_envs=4096, env.task.scenario=uneven)")
@@ -104,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     w = sub.add_parser("sweep", help="train many configurations at once and rank them with the eval protocol",
                        description=SWEEP_HELP.format(batched=_batched_keys()), formatter_class=argparse.RawDescriptionHelpFormatter)
-    w.add_argument("--config", type=pathlib.Path, required=True, help="experiment file defining SWEEP")
+    w.add_argument("--config", type=pathlib.Path, required=True,
+                   help=f"experiment file defining SWEEP, or a shipped sweep's name ({_shipped('sweep')})")
     w.add_argument("--out", type=pathlib.Path, default=None, help="sweep folder (default runs/<config name>)")
     w.add_argument("--set", **_SET,
                    help="override a SweepConfig field, dotted (e.g. seeds=3, base.ppo.num_envs=64, protocol.trials=4)")
@@ -126,7 +134,7 @@ def _train(args) -> int:
     import jax
 
     from morpholander_jax.config import from_dict
-    from morpholander_jax.experiments import load_experiment
+    from morpholander_jax.experiments import default_experiment, load_experiment
     from morpholander_jax.train.config import TrainConfig
     from morpholander_jax.train.run import check_devices, init_distributed, plan
 
@@ -140,7 +148,7 @@ def _train(args) -> int:
             cfg = from_dict(TrainConfig, json.loads(saved.read_text()))
             out = args.resume
         else:
-            path = args.config or pathlib.Path("experiments") / ("gpu.py" if jax.default_backend() == "gpu" else "cpu.py")
+            path = args.config or default_experiment(jax.default_backend())
             cfg = override(load_experiment(path), args.set)
             out = args.out or pathlib.Path("runs") / path.stem
             if (out / "checkpoints").exists() and any((out / "checkpoints").iterdir()):
@@ -255,9 +263,9 @@ def main(argv: list[str] | None = None) -> int:
             print(format_profile(rows))
             report["profile"] = [dataclasses.asdict(r) for r in rows]
         if args.env or args.train:
-            from morpholander_jax.experiments import load_experiment
+            from morpholander_jax.experiments import SHIPPED, load_experiment
             from morpholander_jax.perf import format_perf, run_perf
-            base = load_experiment(pathlib.Path("experiments/gpu.py"))
+            base = load_experiment(SHIPPED / "gpu.py")
             base = dataclasses.replace(base, env=dataclasses.replace(base.env, system=cfg))
             perf = run_perf(args.worlds, base, args.steps // 10 or 1, args.train_steps, args.env, args.train)
             print(format_perf(perf))

@@ -63,7 +63,7 @@ SMALL = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.u
 
 def _train(out, devices):
     env = TWO if devices == 2 else cache_env(JAX_PLATFORMS="cpu")
-    args = [sys.executable, "-m", "morpholander_jax", "train", "--config", "experiments/cpu.py", "--out", str(out),
+    args = [sys.executable, "-m", "morpholander_jax", "train", "--config", "cpu", "--out", str(out),
             "--no-progress"] + [a for s in SMALL for a in ("--set", s)]
     done = subprocess.run(args, env=env, cwd=ROOT, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -80,8 +80,8 @@ def test_same_seed_same_parameters_and_resume_after_sigkill(tmp_path):
     segfaulted in XLA:CPU, so each run has its own process.)"""
     sets = [a for item in TINY for a in ("--set", item)]
     a_out, out = tmp_path / "a", tmp_path / "b"
-    run_a = _cli(a_out, "--config", "experiments/cpu.py", "--out", str(a_out), *sets)
-    proc = _cli(out, "--config", "experiments/cpu.py", "--out", str(out), *sets)
+    run_a = _cli(a_out, "--config", "cpu", "--out", str(a_out), *sets)
+    proc = _cli(out, "--config", "cpu", "--out", str(out), *sets)
     ckdir = out / "checkpoints"
     deadline = time.time() + 1200
     while time.time() < deadline and proc.poll() is None:

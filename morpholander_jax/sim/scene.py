@@ -11,7 +11,8 @@ import pathlib
 import mujoco
 import numpy as np
 
-MODELS = pathlib.Path(__file__).resolve().parents[2] / "models"
+# The MJCF files are package data: found next to the code wherever the package is installed.
+MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 LEG_JOINTS = ("shoulder", "hip", "knee")
 N_LEGS = 4
 ROTORS = ("m1", "m2", "m3", "m4")
@@ -23,7 +24,7 @@ def follower_prefix(i: int) -> str:
 
 
 def build_spec(n_followers: int = 2) -> mujoco.MjSpec:
-    """The scene of models/scene.xml with `n_followers` Crazyflies (cf0, cf1, ...).
+    """The scene of morpholander_jax/models/scene.xml with `n_followers` Crazyflies (cf0, cf1, ...).
 
     Followers beyond the two of scene.xml are attached in a row behind them, 40 cm apart; their
     start positions are set per episode anyway.

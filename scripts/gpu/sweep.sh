@@ -1,8 +1,8 @@
-# experiments/sweep_gpu.py (D), stopped at END seconds; then each trained member's policy is
+# The shipped sweep_gpu experiment (D), stopped at END seconds; then each trained member's policy is
 # exported (about 10 s a member) and the sweep folder copied to $OUT/sweep. Members that finished
 # training are only evaluated when the sweep is rerun (elsewhere too).
 . scripts/gpu/common.sh
-args="--config experiments/sweep_gpu.py --out runs/sweep_gpu$(set_args)"
+args="--config morpholander_jax/experiments/sweep_gpu.py --out runs/sweep_gpu$(set_args)"
 stamp "$PY -m morpholander_jax sweep $args"
 bounded "$PY" -m morpholander_jax sweep $args --no-progress > "$OUT/sweep.log" 2>&1
 stamp "sweep rc=$?"

@@ -1,11 +1,11 @@
-# experiments/gpu.py (B), stopped 30 s before END; the run folder is copied to $OUT/run and its
+# The shipped gpu experiment (B), stopped 30 s before END; the run folder is copied to $OUT/run and its
 # latest checkpoint exported there as policy.npz (readable without this machine's orbax/jax).
 #   END=560 SETS="curriculum.hold_fraction=0 ppo.num_timesteps=20000000" bash scripts/gpu/train.sh
 #   RESUME=1 RUN=runs/gpu bash scripts/gpu/train.sh      # continue it on the same machine
 . scripts/gpu/common.sh
 RUN=${RUN:-runs/gpu}
 if [ "${RESUME:-0}" = 1 ]; then args="--resume $RUN"
-else args="--config experiments/gpu.py --out $RUN$(set_args)"; fi
+else args="--config morpholander_jax/experiments/gpu.py --out $RUN$(set_args)"; fi
 stamp "$PY -m morpholander_jax train $args"
 END=$(( END - 30 )) bounded "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train.log" 2>&1
 stamp "train rc=$?"
