@@ -32,8 +32,12 @@ def test_override_errors_name_the_key(item, message):
 def test_validate_names_nested_key():
     with pytest.raises(ConfigError, match=r"^levelling\.sample_period"):
         validate(override(SystemConfig(), ["levelling.sample_period=0.0511"]))
-    with pytest.raises(ConfigError, match=r"^physics_hz: .*att_hz"):
+    with pytest.raises(ConfigError, match=r"^cascade\.att_hz: must divide physics_hz = 600, got 500$"):
         validate(override(SystemConfig(), ["physics_hz=600"]))
+    with pytest.raises(ConfigError, match=r"^cascade\.vel_hz: must divide physics_hz = 500, got 300$"):
+        validate(override(SystemConfig(), ["cascade.vel_hz=300"]))
+    with pytest.raises(ConfigError, match=r"^cascade\.att_hz: must be > 0, got 0$"):
+        validate(override(SystemConfig(), ["cascade.att_hz=0"]))
     with pytest.raises(ConfigError, match=r"^n_followers"):
         validate(override(SystemConfig(), ["n_followers=0"]))
     with pytest.raises(ConfigError, match=r"^cone: must be one of \['elliptic', 'pyramidal'\], got 'round'"):
@@ -51,6 +55,9 @@ def test_cone_reaches_the_model():
     (["bench", "--worlds", "0"], "--worlds needs positive counts"),
     (["demo", "--set", "terrain.difficulty=2"], "terrain.difficulty: must be in [0, 1]"),
     (["demo", "--set", "bogus=1"], "unknown config key 'bogus'"),
+    (["demo", "--set", "cascade.att_hz=300"], "cascade.att_hz: must divide physics_hz = 500, got 300"),
+    # the physics rate is the system's alone: the cascade has no key of its own for it
+    (["demo", "--set", "cascade.physics_hz=1000"], "unknown config key 'cascade.physics_hz'"),
 ])
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
     out = tmp_path / "run"

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from morpholander_jax.config import ConfigError, validate
 from morpholander_jax.control import (
     CascadeConfig,
     attitude_loop,
@@ -27,8 +28,9 @@ from morpholander_jax.control import (
 )
 
 CFG = CascadeConfig()
+HZ = 500  # the physics rate the cascade is stepped at (SystemConfig's default)
 # One compiled step for the whole module (cfg closed over statically).
-STEP = jax.jit(functools.partial(cascade_step, CFG))
+STEP = jax.jit(functools.partial(cascade_step, CFG, physics_hz=HZ))
 VEL_LOOP = jax.jit(functools.partial(velocity_loop, CFG))
 RATE_LOOP = jax.jit(functools.partial(rate_loop, CFG))
 MIX = jax.jit(mix_legacy_x)
@@ -267,7 +269,7 @@ def test_cascade_integrators_bounded():
     @jax.jit
     def run():
         def body(s, _):
-            s, _, _ = cascade_step(CFG, s, jnp.array([1e4, -1e4, 1e4]), 0.0, Z3, Q_ID, Z3)
+            s, _, _ = cascade_step(CFG, s, jnp.array([1e4, -1e4, 1e4]), 0.0, Z3, Q_ID, Z3, physics_hz=HZ)
             return s, (s.vel.integ, s.att.integ, s.rate.integ)
 
         return jax.lax.scan(body, init_state(CFG), None, length=1000)[1]
@@ -289,7 +291,7 @@ TRACES = {"n": 0}
 
 def _counted_step(state, *args):
     TRACES["n"] += 1  # Python side effect: runs only while tracing
-    return cascade_step(CFG, state, *args)
+    return cascade_step(CFG, state, *args, physics_hz=HZ)
 
 
 COUNTED_STEP = jax.jit(_counted_step)
@@ -322,10 +324,9 @@ def test_velocity_loop_held_between_updates_and_single_compile():
 
 
 def test_attitude_rate_held_at_1khz_physics():
-    cfg = CascadeConfig(physics_hz=1000)
-    assert (cfg.att_every, cfg.vel_every) == (2, 10)
-    step = jax.jit(functools.partial(cascade_step, cfg))
-    s = init_state(cfg)
+    assert CFG.ticks_per_update(1000) == (2, 10)
+    step = jax.jit(functools.partial(cascade_step, CFG, physics_hz=1000))
+    s = init_state(CFG)
     pwms = []
     for k in range(4):
         gyro = jnp.array([0.1 * (k + 1), 0.0, 0.0])  # changes every tick
@@ -337,12 +338,14 @@ def test_attitude_rate_held_at_1khz_physics():
 
 
 def test_config_validation_and_hashable():
-    with pytest.raises(ValueError, match="att_hz"):
-        CascadeConfig(physics_hz=750)
-    with pytest.raises(ValueError, match="vel_hz"):
-        CascadeConfig(vel_hz=300)
+    with pytest.raises(ConfigError, match=r"^att_hz: must divide physics_hz = 750, got 500$"):
+        CFG.ticks_per_update(750)
+    with pytest.raises(ConfigError, match=r"^vel_hz: must divide physics_hz = 500, got 300$"):
+        CascadeConfig(vel_hz=300).check_rate(HZ)
+    with pytest.raises(ConfigError, match=r"^att_hz: must be > 0, got 0$"):
+        validate(CascadeConfig(att_hz=0))
     assert hash(CascadeConfig()) == hash(CFG) and CascadeConfig() == CFG
-    assert CascadeConfig(physics_hz=1000) != CFG
+    assert CascadeConfig(vel_hz=50) != CFG
     # firmware-derived velocity output limits: 20*1.1 and (65535/2 in C ints = 32767)/1000
     np.testing.assert_allclose([g.out_limit for g in CFG.vel_gains], [22.0, 22.0, 32.767])
 
@@ -421,7 +424,7 @@ def test_vmap_worlds_followers_matches_unbatched():
     quat = quat.reshape(W, F, 4)
     gyro = rng.normal(size=(W, F, 3)).astype(np.float32) * 0.2
 
-    batched = jax.jit(jax.vmap(jax.vmap(functools.partial(cascade_step, CFG))))
+    batched = jax.jit(jax.vmap(jax.vmap(functools.partial(cascade_step, CFG, physics_hz=HZ))))
     bs, bpwm, bthr = batched(s, vsp, yr, vel, quat, gyro)
     assert bpwm.shape == (W, F, 4) and bthr.shape == (W, F, 4) and bs.vel.integ.shape == (W, F, 3)
     for w in range(W):

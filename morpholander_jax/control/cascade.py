@@ -208,20 +208,24 @@ def cascade_step(
     vel_world,
     quat_wxyz,
     gyro_body,
+    *,
+    physics_hz: int,
 ) -> tuple[CascadeState, jax.Array, jax.Array]:
-    """Advance the controller by one physics tick (1/cfg.physics_hz s).
+    """Advance the controller by one physics tick (1/physics_hz s).
 
     vel_sp_world: [3] m/s velocity set-point, world frame.
     yaw_rate_sp: [] deg/s yaw-rate set-point (integrated into the yaw angle set-point).
     vel_world: [3] m/s measured velocity, world frame.
     quat_wxyz: [4] attitude, body->world unit quaternion.
     gyro_body: [3] rad/s body angular velocity (right-handed).
+    physics_hz: the rate this step is called at; cfg.att_hz and cfg.vel_hz must divide it.
     Returns (new_state, motor_pwm [4] in 0..65535, thrust_N [4] per motor, order M1..M4).
-    cfg is static: close over it (functools.partial) or mark it static in jax.jit.
+    cfg and physics_hz are static: close over them (functools.partial) or mark them static in jax.jit.
     """
+    att_every, vel_every = cfg.ticks_per_update(physics_hz)
     tick = state.tick
-    run_att = (tick % cfg.att_every) == 0
-    run_vel = (tick % cfg.vel_every) == 0
+    run_att = (tick % att_every) == 0
+    run_vel = (tick % vel_every) == 0
 
     att_meas = _legacy_attitude(quat_wxyz)
     gyro = _legacy_gyro(gyro_body)

@@ -6,13 +6,15 @@ attitude_pid_controller.c, pid.c); see /work/shared/reference/facts.md, firmware
 
 The dataclasses are frozen (hence hashable), so a config can be closed over or passed as a
 static argument to `jax.jit`; all derived numbers (dt, tick strides, filter coefficients) are
-Python floats/ints computed at trace time.
+Python floats/ints computed at trace time. The physics rate the cascade is stepped at is not
+held here: it is the system's (`SystemConfig.physics_hz`), passed to `cascade_step`.
 """
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from typing import Optional
+
+from morpholander_jax.config import require
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,9 +79,8 @@ class CascadeConfig:
     rate_pitch: PIDGains = PIDGains(250.0, 500.0, 2.5, 33.3)
     rate_yaw: PIDGains = PIDGains(120.0, 16.7, 0.0, 166.7)
 
-    # Rates [Hz]: the cascade is stepped at physics_hz; firmware runs attitude+rate at 500 Hz
-    # and position/velocity at 100 Hz.
-    physics_hz: int = 500
+    # Loop rates [Hz], each dividing the physics rate the cascade is stepped at; the firmware
+    # runs attitude+rate at 500 Hz and position/velocity at 100 Hz.
     att_hz: int = 500
     vel_hz: int = 100
 
@@ -99,16 +100,15 @@ class CascadeConfig:
 
     motors: MotorConfig = MotorConfig()
 
-    def __post_init__(self):
-        for name in ("physics_hz", "att_hz", "vel_hz"):
-            v = getattr(self, name)
-            if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v <= 0:
-                raise ValueError(f"{name} must be a positive int, got {v!r}")
+    def validate(self):
         for name in ("att_hz", "vel_hz"):
-            if self.physics_hz % getattr(self, name):
-                raise ValueError(
-                    f"physics_hz={self.physics_hz} is not divisible by {name}={getattr(self, name)}"
-                )
+            require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+
+    def check_rate(self, physics_hz: int) -> None:
+        """ConfigError naming the loop rate that does not divide `physics_hz`."""
+        for name in ("att_hz", "vel_hz"):
+            rate = getattr(self, name)
+            require(rate > 0 and physics_hz % rate == 0, name, f"must divide physics_hz = {physics_hz}, got {rate}")
 
     # --- derived, static ---------------------------------------------------------------
     @property
@@ -119,15 +119,10 @@ class CascadeConfig:
     def vel_dt(self) -> float:
         return 1.0 / self.vel_hz
 
-    @property
-    def att_every(self) -> int:
-        """Physics ticks per attitude/rate update."""
-        return self.physics_hz // self.att_hz
-
-    @property
-    def vel_every(self) -> int:
-        """Physics ticks per velocity update."""
-        return self.physics_hz // self.vel_hz
+    def ticks_per_update(self, physics_hz: int) -> tuple[int, int]:
+        """Physics ticks per attitude/rate update and per velocity update at `physics_hz`."""
+        self.check_rate(physics_hz)
+        return physics_hz // self.att_hz, physics_hz // self.vel_hz
 
     @property
     def vel_gains(self) -> tuple[PIDGains, PIDGains, PIDGains]:

@@ -22,7 +22,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from morpholander_jax.config import ConfigError, require
+from morpholander_jax.config import ConfigError, require, validate
 from morpholander_jax.control import CascadeConfig, CascadeState, cascade_step, hover_pwm, init_state, vz_integ_for_pwm
 from morpholander_jax.leader.kinematics import LegGeometry
 from morpholander_jax.leader.levelling import (LevellingConfig, LevellingState, init_levelling, leg_targets,
@@ -41,7 +41,7 @@ CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCon
 @dataclasses.dataclass(frozen=True)
 class SystemConfig:
     n_followers: int = 2
-    physics_hz: int = 500
+    physics_hz: int = 500  # the rate of every part: mjx.step, the PID cascade, Algorithm 1's sampling
     solver_iterations: int = 4
     ls_iterations: int = 8
     cone: str = "pyramidal"  # friction cone: "pyramidal" (4 rows a contact) or "elliptic" (3)
@@ -60,14 +60,11 @@ class SystemConfig:
         require(self.ls_iterations >= 1, "ls_iterations", "must be >= 1")
         require(self.cone in CONES, "cone", f"must be one of {sorted(CONES)}, got {self.cone!r}")
         require(self.max_contacts >= -1, "max_contacts", f"must be >= -1 (-1: auto, 0: all), got {self.max_contacts}")
-        try:
-            self.levelling.sample_ticks(self.physics_hz)
-        except ConfigError as exc:
-            raise ConfigError(f"levelling.{exc}") from None
-        try:  # the cascade runs at the physics rate; its loop rates must divide it
-            dataclasses.replace(self.cascade, physics_hz=self.physics_hz)
-        except ValueError as exc:
-            raise ConfigError(f"physics_hz: {exc}") from None
+        for name, check in (("levelling", self.levelling.sample_ticks), ("cascade", self.cascade.check_rate)):
+            try:
+                check(self.physics_hz)
+            except ConfigError as exc:
+                raise ConfigError(f"{name}.{exc}") from None
 
     @property
     def contact_limit(self) -> int:
@@ -103,8 +100,7 @@ class Team:
     """Scene, indices and the composed step for one configuration."""
 
     def __init__(self, cfg: SystemConfig = SystemConfig()):
-        cfg = dataclasses.replace(cfg, cascade=dataclasses.replace(cfg.cascade, physics_hz=cfg.physics_hz))
-        cfg.validate()
+        validate(cfg)
         self.cfg = cfg
         mj = scene.load_model(cfg.n_followers, cfg.contact_limit)
         mj.opt.timestep = 1.0 / cfg.physics_hz
@@ -241,7 +237,8 @@ class Team:
         ix, cfg = self.index, self.cfg
         data = state.data
         s = self.sensors(data)
-        step_one = lambda st, sp, v, q, g: cascade_step(cfg.cascade, st, sp, 0.0, v, q, g)  # noqa: E731
+        step_one = lambda st, sp, v, q, g: cascade_step(cfg.cascade, st, sp, 0.0, v, q, g,  # noqa: E731
+                                                        physics_hz=cfg.physics_hz)
         cascade, _, thrust = jax.vmap(step_one)(state.cascade, vel_sp, s.vel, s.quat, s.gyro)
         load = shoulder_load(data.actuator_force[ix.leg_act[:, 0]], self.stall_torque)
         a = ix.leader_qvel
