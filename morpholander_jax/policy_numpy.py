@@ -16,10 +16,11 @@ from __future__ import annotations
 import json
 import os
 import pathlib
-import tempfile
 import zipfile
 
 import numpy as np
+
+from morpholander_jax.files import atomic_write
 
 FORMAT = "morpholander-policy"
 VERSION = 1
@@ -79,15 +80,8 @@ def save(path: str | os.PathLike, header: dict, arrays: dict) -> pathlib.Path:
     header = dict(header, format=FORMAT, version=VERSION)
     arrays = {k: np.asarray(v, np.float32) for k, v in arrays.items()}
     check(header, arrays, str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, header=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_write(path) as f:
+        np.savez(f, header=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays)
     return path
 
 

@@ -1,6 +1,8 @@
 """Export: run -> npz -> numpy policy, parity with brax's JAX policy and with ONNX, bad files."""
 import json
+import os
 import pathlib
+import stat
 import subprocess
 import sys
 
@@ -126,6 +128,19 @@ def test_cli_export_writes_both(exported, tmp_path, capsys):
     assert (tmp_path / "p.npz").is_file() and (tmp_path / "p.onnx").is_file()
     assert main(["export", "--run", str(tmp_path / "nowhere")]) == 2
     assert "no config.json" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640)])
+def test_exported_files_get_the_umask_mode(exported, tmp_path, umask, mode):
+    """Like every other output: 0666 less the umask, not a temporary file's private 0600."""
+    old = os.umask(umask)
+    try:
+        assert main(["export", "--run", str(exported[0]), "--out", str(tmp_path / "p.npz")]) == 0
+        (tmp_path / "log.txt").write_text("an ordinary output")
+    finally:
+        os.umask(old)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in tmp_path.iterdir()}
+    assert modes == {"p.npz": mode, "p.onnx": mode, "log.txt": mode}
 
 
 def test_cflib_example_offline(tmp_path):

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import os
 import pathlib
-import tempfile
 
 import numpy as np
 
+from morpholander_jax.files import atomic_write
 from morpholander_jax.policy_numpy import NumpyPolicy
 
 OPSET = 17
@@ -65,13 +65,6 @@ def save_onnx(policy: NumpyPolicy, path: str | os.PathLike) -> pathlib.Path:
     """Build, check and write atomically."""
     model = build_model(policy)
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".onnx", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(model.SerializeToString())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_write(path) as f:
+        f.write(model.SerializeToString())
     return path
