@@ -86,7 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", parents=[common], help="scripted landing on uneven terrain, with plots")
     d.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/demo"))
     d.add_argument("--seconds", type=_positive(float), default=10.0)
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int, default=None,
+                   help="terrain seed (default: a terrain with a bump under one of the leader's feet, which "
+                        "levelling lifts; see morpholander_jax/demo.py)")
     t = sub.add_parser("train", help="train the follower policy with brax PPO (see morpholander_jax/experiments/)")
     t.add_argument("--config", type=pathlib.Path, default=None,
                    help=f"experiment file defining CONFIG, or a shipped experiment's name ({_shipped('train')}); "
@@ -274,8 +276,8 @@ def main(argv: list[str] | None = None) -> int:
             (args.out / "bench.json").write_text(json.dumps(report, indent=2))
         print(f"wrote {args.out / 'bench.json'}")
     elif args.command == "demo":
-        from morpholander_jax.demo import run_demo
-        summary = run_demo(args.out, args.seconds, args.seed, cfg)
+        from morpholander_jax.demo import DEMO_SEED, run_demo
+        summary = run_demo(args.out, args.seconds, DEMO_SEED if args.seed is None else args.seed, cfg)
         (args.out / "config.json").write_text(to_json(cfg))
         print(json.dumps(summary, indent=2))
     return 0

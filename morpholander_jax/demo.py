@@ -1,9 +1,14 @@
-"""A scripted landing on the simulation core (until PPO, issue B, supplies the policy).
+"""A scripted landing on the simulation core, without a trained policy.
 
 The leader stands on a random uneven terrain and levels itself (Algorithm 1); each follower
 starts on the ground 1.5 m away, 75 cm from the other, and flies to the opposite pad with a
 hand-written guidance law that outputs velocity set-points to the firmware PID cascade: climb
 to the approach height, move above the pad, descend. Writes a trajectory (.npz) and a plot.
+
+The default terrain (DEMO_SEED) has a bump under leg 3's foot, 2.2 cm above the ground under
+the other three: the leader stands tilted 4 deg and Algorithm 1 lifts that foot 2 cm (x = 20)
+until the base is level (0.05 deg by t = 3 s). Where the ground under the four feet is nearly
+even, the tilt stays below the levelling's tilt gate and the set-points stay 0.
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import numpy as np
 from morpholander_jax.system import SystemConfig, Team
 from morpholander_jax.system.team import quat_tilt
 
+DEMO_SEED = 1  # terrain key of the default terrain (see above)
 APPROACH = 0.35  # m above the pad
 GAIN = 1.5  # 1/s, position error -> velocity set-point
 V_MAX = 0.5  # m/s
@@ -33,7 +39,8 @@ def guidance(pos: jax.Array, pad: jax.Array) -> jax.Array:
     return jnp.clip(GAIN * err, -V_MAX, V_MAX)
 
 
-def run_demo(out: pathlib.Path, seconds: float = 10.0, seed: int = 0, cfg: SystemConfig = SystemConfig()) -> dict:
+def run_demo(out: pathlib.Path, seconds: float = 10.0, seed: int = DEMO_SEED, cfg: SystemConfig = SystemConfig()
+             ) -> dict:
     team = Team(cfg)
     heights = team.terrain_heights(jax.random.PRNGKey(seed))
     model = team.with_terrain(team.mjx_model, heights)
@@ -60,29 +67,42 @@ def run_demo(out: pathlib.Path, seconds: float = 10.0, seed: int = 0, cfg: Syste
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / "trajectory.npz", t=t, follower_pos=pos, pad_pos=pads, leader_tilt=tilt, leg_setpoint=x,
              heights=np.asarray(heights))
-    _plot(out / "demo.png", t, pos, pads, np.degrees(tilt), x)
+    _plot(out / "demo.png", t, pos, pads, np.degrees(tilt), x, cfg)
     return {"landing_shift_cm": (100 * shift).tolist(), "final_tilt_deg": float(np.degrees(tilt[-1])),
-            "max_tilt_deg": float(np.degrees(tilt).max()), "files": ["trajectory.npz", "demo.png"]}
+            "max_tilt_deg": float(np.degrees(tilt).max()), "final_leg_setpoints": x[-1].tolist(),
+            "files": ["trajectory.npz", "demo.png"]}
 
 
-def _plot(path, t, pos, pads, tilt_deg, x):
+def _plot(path, t, pos, pads, tilt_deg, x, cfg: SystemConfig):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig = plt.figure(figsize=(12, 4))
-    ax = fig.add_subplot(1, 3, 1, projection="3d")
+    lev = cfg.levelling
+    fig = plt.figure(figsize=(15, 4.8))
+    # The 3D panel's tick labels and z label reach past its axes box, which tight_layout does not
+    # see: fixed margins and spacing keep them clear of the next panel's labels.
+    grid = fig.add_gridspec(1, 3, width_ratios=(1.15, 1, 1), left=0.01, right=0.94, bottom=0.12, top=0.9,
+                            wspace=0.32)
+    ax = fig.add_subplot(grid[0], projection="3d")
     for f in range(pos.shape[1]):
-        ax.plot(pos[:, f, 0], pos[:, f, 1], pos[:, f, 2], label=f"cf{f}")
-        ax.scatter(*pads[-1, f], marker="o", s=60)
-    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="follower trajectories")
-    ax.legend()
-    ax2 = fig.add_subplot(1, 3, 2)
-    ax2.plot(t, tilt_deg)
+        line, = ax.plot(pos[:, f, 0], pos[:, f, 1], pos[:, f, 2], label=f"cf{f}")
+        ax.scatter(*pads[-1, f], marker="o", s=60, color=line.get_color())
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="follower trajectories (dots: pads)")
+    ax.set_zlabel("z [m]", labelpad=6)
+    ax.legend(loc="upper left")
+    ax2 = fig.add_subplot(grid[1])
+    ax2.plot(t, tilt_deg, label="leader tilt")
+    if lev.tilt_gate > 0:
+        ax2.axhline(lev.tilt_gate, color="0.5", linestyle="--", label=f"tilt gate {lev.tilt_gate:g} deg")
+    ax2.axvline(lev.start_time, color="0.7", linestyle=":", label="levelling starts")
     ax2.set(xlabel="t [s]", ylabel="leader tilt [deg]", title="leader levelling")
-    ax3 = fig.add_subplot(1, 3, 3)
+    ax2.legend()
+    ax3 = fig.add_subplot(grid[2])
     ax3.plot(t, x)
-    ax3.set(xlabel="t [s]", ylabel="leg set-point x", title="Algorithm 1 set-points")
+    top = max(float(x.max()), 2 * lev.raise_step)
+    ax3.set(xlabel="t [s]", ylabel="leg set-point x", ylim=(-0.05 * top, 1.1 * top), title="Algorithm 1 set-points")
+    lift_cm = 100 * lev.max_lift / lev.x_max  # foot lift per unit of x
+    ax3.secondary_yaxis("right", functions=(lambda v: v * lift_cm, lambda v: v / lift_cm)).set_ylabel("foot lift [cm]")
     ax3.legend([f"leg{k}" for k in range(x.shape[1])])
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
