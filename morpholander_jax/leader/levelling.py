@@ -30,10 +30,12 @@ class LevellingConfig:
     # load transients after a 1 cm raise still land other legs in the raise band). <= 0: off,
     # the literal Algorithm 1.
     still_speed: float = 0.02
-    # Decide only while the base tilts more than this (deg); <= 0: off. Also an addition: a level
-    # leader stands at about 4 % load a leg, next to the raise band's 5 %, and in MJX small load
-    # differences (yaw, contact points) put all four legs in the band at once, so a level leader
-    # raised every foot to the limit and sank 13 cm (12 of 16 relocated trials, session 13).
+    # Decide only while the base tilts more than this (deg); <= 0: off. Also an addition, for the
+    # model, not the physics engine: a level leader stands at 3.5-4.5 % load a leg, just under the
+    # raise band's 5 %, so a touchdown (the relocated scenario's leader halting) puts all four
+    # legs in the band at once, and each 1 cm raise sets the base down again at about 10 %: with
+    # the gate off a level leader raises every foot to x_max and sinks 10 cm, in MJX and in C
+    # MuJoCo alike (the same set-points after the relocated glide on flat ground).
     tilt_gate: float = 0.5
     sample_period: float = 0.05  # s (paper: load read every 0.05 s)
     window: float = 0.15  # s (paper: averaged over the last 0.15 s)
