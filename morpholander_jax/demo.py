@@ -55,13 +55,14 @@ def run_demo(out: pathlib.Path, seconds: float = 10.0, seed: int = DEMO_SEED, cf
         st = team.step(model, st, sp)
         return st, (team.sensors(st.data).pos, pads, quat_tilt(team.leader_quat(st.data)), st.level.x)
 
-    chunk = 500
+    ticks = max(1, round(seconds * cfg.physics_hz))
+    chunk = min(500, ticks)  # one compiled scan; the last chunk's surplus ticks are dropped
     run = jax.jit(lambda st: jax.lax.scan(tick, st, None, length=chunk))
     recs = []
-    for _ in range(int(round(seconds * cfg.physics_hz / chunk))):
+    for _ in range(-(-ticks // chunk)):
         state, rec = run(state)
         recs.append(jax.device_get(rec))
-    pos, pads, tilt, x = (np.concatenate([r[i] for r in recs]) for i in range(4))
+    pos, pads, tilt, x = (np.concatenate([r[i] for r in recs])[:ticks] for i in range(4))
     t = np.arange(pos.shape[0]) / cfg.physics_hz
     shift = np.linalg.norm(pos[-1, :, :2] - pads[-1, :, :2], axis=-1)
     out.mkdir(parents=True, exist_ok=True)

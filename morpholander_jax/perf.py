@@ -4,7 +4,7 @@ and device memory; the physics-only benchmark is `bench.py`.
 - env: the landing env as brax trains it (per-world randomization, fresh auto-reset), a jitted
   `lax.scan` of `steps` policy steps with random actions; env steps/s = W * steps / time, and
   physics steps/s = that * substeps.
-- train: `ppo.train` on experiments/gpu.py's task with num_envs = W (batch_size = W / 8, 32
+- train: `ppo.train` on the shipped gpu experiment's task with num_envs = W (batch_size = W / 8, 32
   minibatches, so each training step takes 4 W samples, as gpu.py does at 4096 worlds), for
   two epochs of `train_steps` training steps each, with `StateHook` installed as `train` has it
   (without it brax compiles its epoch and its evaluation twice). Brax times each epoch; the

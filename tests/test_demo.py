@@ -10,11 +10,11 @@ from morpholander_jax.system import SystemConfig, Team
 def test_default_demo_levels_the_leader(tmp_path):
     cfg = SystemConfig()
     lev = cfg.levelling
-    summary = run_demo(tmp_path, seconds=4.0, cfg=cfg)
+    summary = run_demo(tmp_path, seconds=3.1, cfg=cfg)  # 1550 ticks: three 500-tick scans and part of a fourth
     rec = np.load(tmp_path / "trajectory.npz")
     assert (tmp_path / "demo.png").stat().st_size > 0
     x, tilt_deg = rec["leg_setpoint"], np.degrees(rec["leader_tilt"])
-    assert x.shape == (2000, 4) and np.any(x > 0)
+    assert x.shape == (1550, 4) and np.any(x > 0)
 
     # The set-points that level the base: each foot lifted by its ground's height above the lowest
     # foot's, in whole raise steps (raise_step 10 of x_max 100 = 1 cm of max_lift 10 cm).

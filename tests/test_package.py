@@ -1,5 +1,5 @@
 """The package as `pip install .` leaves it: built into a wheel, installed into a folder of its
-own, and run from another working directory, where neither models/ nor the experiments are."""
+own, and run from another working directory, where no checkout of the sources is."""
 import pathlib
 import shutil
 import subprocess
@@ -76,8 +76,8 @@ def test_help_and_shipped_experiments_from_another_folder(installed):
 
 
 def test_demo_from_another_folder(installed):
-    proc = _run(installed, "-m", "morpholander_jax", "demo", "--seconds", "1", "--out", "demo")
+    proc = _run(installed, "-m", "morpholander_jax", "demo", "--seconds", "0.3", "--out", "demo")
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = installed[2] / "demo"
     assert (out / "demo.png").stat().st_size > 0 and (out / "config.json").is_file()
-    assert np.load(out / "trajectory.npz")["t"].shape == (500,)  # 1 s at the 500 Hz physics rate
+    assert np.load(out / "trajectory.npz")["t"].shape == (150,)  # 0.3 s at the 500 Hz physics rate
