@@ -82,7 +82,7 @@ def set_path(cfg, key: str, text: str, _prefix: str = ""):
 def get_path(cfg, key: str):
     """The value at dotted `key` (ConfigError if there is none)."""
     value = cfg
-    for i, part in enumerate(key.split(".")):
+    for part in key.split("."):
         if not dataclasses.is_dataclass(value) or part not in _fields(value):
             raise ConfigError(f"unknown config key '{key}'")
         value = getattr(value, part)

@@ -4,7 +4,7 @@ and device memory; the physics-only benchmark is `bench.py`.
 - env: the landing env as brax trains it (per-world randomization, fresh auto-reset), a jitted
   `lax.scan` of `steps` policy steps with random actions; env steps/s = W * steps / time, and
   physics steps/s = that * substeps.
-- train: the trainer of `train` (train/ppo.py, K = 1) on experiments/gpu.py's task with
+- train: the trainer of `train` (train/ppo.py, K = 1) on the shipped gpu experiment's task with
   num_envs = W (batch_size = W / 8, 32 minibatches, so each training step takes 4 W samples, as
   gpu.py does at 4096 worlds), for two evaluation intervals of `train_steps` training steps each
   and no evaluation. Compile time is the ahead-of-time compile of the training epoch; the second

@@ -13,6 +13,13 @@ import os
 if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
     os.environ["MUJOCO_GL"] = "egl"  # as the CLI does: offscreen rendering without a display
 
+# The suite compiles far more than it runs: at XLA:CPU's optimisation level 1 the landing env's
+# step compiles in 29 s instead of 40 s (9 worlds, 2 cores) and runs 17 % slower (35 ms, not 30).
+# Subprocesses that tests start inherit it through os.environ.
+FAST_COMPILE = "--xla_backend_optimization_level=1"
+if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

@@ -1,6 +1,7 @@
 """Data-parallel training over several devices: up-front checks, and two CPU devices
 (XLA_FLAGS=--xla_force_host_platform_device_count=2, in subprocesses) against one."""
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.logger import read_metrics
 
 ROOT = pathlib.Path(__file__).parent.parent
-TWO = cache_env(XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+TWO = cache_env(XLA_FLAGS=os.environ["XLA_FLAGS"] + " --xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
 
 CHECK = """
 from morpholander_jax.config import override
@@ -63,7 +64,7 @@ SMALL = ["ppo.num_envs=16", "ppo.batch_size=16", "ppo.num_minibatches=4", "ppo.u
 
 
 def _train(out, env):
-    args = [sys.executable, "-m", "morpholander_jax", "train", "--config", "experiments/cpu.py", "--out", str(out),
+    args = [sys.executable, "-m", "morpholander_jax", "train", "--config", "cpu", "--out", str(out),
             "--no-progress"] + [a for s in SMALL for a in ("--set", s)]
     return subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -73,7 +74,7 @@ def _train(out, env):
 def test_two_devices_learn_like_one(tmp_path):
     """Both at once (a core each): the same evaluation worlds, the world axis split in two."""
     procs = {n: _train(tmp_path / str(n), env) for n, env in ((1, cache_env(JAX_PLATFORMS="cpu")), (2, TWO))}
-    for n, proc in procs.items():
+    for proc in procs.values():
         log, _ = proc.communicate(timeout=2800)
         assert proc.returncode == 0, log[-3000:]
     rows = {n: read_metrics(tmp_path / str(n) / "metrics.jsonl") for n in procs}

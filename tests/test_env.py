@@ -9,49 +9,94 @@ import numpy as np
 import pytest
 
 from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
+from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN
 from morpholander_jax.envs.rewards import combine, reward_basis, reward_terms, weights_of
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 
 W = 4
+MIX_W = 9
 
 
-def _wrapped(scenario, stage="land", episode_s=0.2):
+def _wrapped(scenario, stage="land", episode_s=0.2, worlds=W):
     cfg = EnvConfig(task=TaskConfig(scenario=scenario, stage=stage, episode_s=episode_s))
     env = LandingEnv(cfg)
-    rand = functools.partial(randomization_fn(env), rng=jax.random.split(jax.random.PRNGKey(3), W))
-    return env, wrap_for_training(env, episode_length=cfg.episode_steps, randomization_fn=rand)
+    rand = functools.partial(randomization_fn(env), rng=jax.random.split(jax.random.PRNGKey(3), worlds))
+    return env, wrap_for_training(env, episode_length=cfg.episode_steps, randomization_fn=rand), rand
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    """reset, step and refresh of the training-wrapped env, compiled once for the module: the
+    scenario mix (every third of W = 9 worlds rough and `uneven`, the flat ones `even` or
+    `relocated`), so one batch steps every scenario; 0.1 s episodes (5 env steps at 50 Hz)."""
+    env, wenv, rand = _wrapped("mix", episode_s=0.1, worlds=MIX_W)
+    return env, jax.jit(wenv.reset), jax.jit(wenv.step), jax.jit(wenv.refresh), rand
+
+
+def _actions(key, n, env):
+    return jax.random.uniform(key, (n, MIX_W, env.action_size), minval=-1, maxval=1)
 
 
 @pytest.mark.timeout(900)
-@pytest.mark.parametrize("scenario, stage", [("even", "land"), ("uneven", "land"), ("relocated", "land"),
-                                             # the hold stage also runs in test_ppo_reward_rises
-                                             pytest.param("even", "hold", marks=pytest.mark.slow)])
-def test_scenario_steps_finite(scenario, stage):
-    env, wenv = _wrapped(scenario, stage)
+def test_every_scenario_steps_finite(mixed):
+    """The mix draws every scenario in one batch: the rough worlds (every third) run `uneven`, the
+    flat ones `even` (ground start 1.5 m out) or `relocated` (on the pads); all step finitely."""
+    env, reset, step, _, rand = mixed
     F = env.n_followers
-
-    def rollout(key):
-        st = wenv.reset(jax.random.split(key, W))
-        acts = jax.random.uniform(key, (12, W, env.action_size), minval=-1, maxval=1)
-        def body(s, a):
-            s = wenv.step(s, a)
-            return s, (s.obs["state"], s.reward, s.done)
-
-        return st.obs["state"], jax.lax.scan(body, st, acts)
-
-    start, (final, (obs, rew, done)) = jax.jit(rollout)(jax.random.PRNGKey(0))
-    assert obs.shape == (12, W, F * 9) and final.obs["privileged_state"].shape == (W, F * 15 + 6)
-    assert rew.shape == (12, W) and done.shape == (12, W)
-    for leaf in jax.tree.leaves((obs, rew, final.obs, final.pipeline_state.data.qpos)):
+    s = reset(jax.random.split(jax.random.PRNGKey(1), MIX_W))  # its flat worlds draw both even and relocated
+    scenario = np.asarray(s.info["scenario"])
+    assert {EVEN, UNEVEN, RELOCATED} <= set(scenario.tolist())
+    rough = np.abs(np.asarray(rand(env.sys)[0].hfield_data)).max(axis=1) > 0  # [W] per-world terrains
+    assert rough.tolist() == [i % 3 == 1 for i in range(MIX_W)] and np.all((scenario == UNEVEN) == rough)
+    np.testing.assert_array_equal(np.asarray(s.obs["privileged_state"])[:, -3:].argmax(axis=1), scenario)
+    start = np.asarray(s.obs["state"]).reshape(MIX_W, F, 9)
+    d = np.linalg.norm(start[..., :2], axis=-1)  # [W, F]
+    assert np.all((d[scenario != RELOCATED] > 1.2) & (d[scenario != RELOCATED] < 1.9))  # on the ground, 1.5 m out
+    assert np.all(d[scenario == RELOCATED] < 0.01)  # on the pads
+    rows = []
+    for a in _actions(jax.random.PRNGKey(0), 12, env):
+        s = step(s, a)
+        rows.append((s.obs["state"], s.reward, s.done))
+    obs, rew, done = (np.stack([np.asarray(r[i]) for r in rows]) for i in range(3))
+    assert obs.shape == (12, MIX_W, F * 9) and s.obs["privileged_state"].shape == (MIX_W, F * 15 + 6)
+    assert rew.shape == (12, MIX_W) and done.shape == (12, MIX_W)
+    for leaf in jax.tree.leaves((obs, rew, s.obs, s.pipeline_state.data.qpos)):
         assert np.all(np.isfinite(leaf))
-    # episode_s = 0.2 s at 50 Hz: every world ends at step 10 and restarts fresh
-    assert np.all(np.asarray(done)[9] == 1)
-    assert int(final.info["tick"].max()) <= 2 * env.cfg.substeps
-    if stage == "hold":  # starts hovering near the point hover_height above the pad
-        assert np.all(np.linalg.norm(np.asarray(start).reshape(W, F, 9)[..., :3], axis=-1) < env.cfg.task.hold_radius + 0.01)
-    elif scenario != "relocated":  # starts on the ground about 1.5 m from the pads
-        d = np.linalg.norm(np.asarray(start).reshape(W, F, 9)[..., :2], axis=-1)
-        assert np.all((d > 1.2) & (d < 1.9))
+    # 5 env steps per episode: every world ends at steps 5 and 10 and restarts fresh
+    assert np.all(done[[4, 9]] == 1)
+    assert int(s.info["tick"].max()) <= 2 * env.cfg.substeps
+
+
+def test_finished_worlds_restart_from_the_refreshed_pool(mixed):
+    """A finished world takes its pool entry; `refresh` draws a new pool (new starts), and the
+    step itself resets nothing (no reset in the step's program beyond the pool pick)."""
+    env, reset, step, refresh, _ = mixed
+    a = jnp.zeros((MIX_W, env.action_size))
+    s0 = reset(jax.random.split(jax.random.PRNGKey(1), MIX_W))
+    pool = np.asarray(s0.info["fresh"]["obs"]["state"])
+    s = s0
+    for _ in range(5):
+        s = step(s, a)
+    assert np.all(np.asarray(s.done) == 1)  # every world's episode ended: it restarts from the pool
+    np.testing.assert_array_equal(np.asarray(s.obs["state"]), pool)
+    flat = np.asarray(s0.info["scenario"]) != UNEVEN  # where a world may draw another scenario
+    assert not np.allclose(pool[flat], np.asarray(s0.obs["state"])[flat])  # the pool is not the first start
+    s = refresh(s)
+    new_pool = np.asarray(s.info["fresh"]["obs"]["state"])
+    assert not np.allclose(new_pool, pool)
+    for _ in range(5):
+        s = step(s, a)
+    np.testing.assert_array_equal(np.asarray(s.obs["state"]), new_pool)
+    np.testing.assert_array_equal(np.asarray(s.info["scenario"]), np.asarray(s.info["fresh"]["info"]["scenario"]))
+
+
+@pytest.mark.slow  # the hold stage also runs in test_ppo_return_rises
+@pytest.mark.timeout(900)
+def test_hold_stage_starts_hovering_near_the_pads():
+    env, wenv, _ = _wrapped("even", "hold")
+    F = env.n_followers
+    start = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(0), W)).obs["state"]
+    assert np.all(np.linalg.norm(np.asarray(start).reshape(W, F, 9)[..., :3], axis=-1) < env.cfg.task.hold_radius + 0.01)
 
 
 def test_reward_terms_by_hand():
@@ -115,17 +160,22 @@ def test_worlds_get_distinct_terrains_masses_and_lags():
 
 
 @pytest.mark.timeout(900)
-def test_blowup_ends_episode_and_stays_contained():
-    env = LandingEnv(EnvConfig(task=TaskConfig(episode_s=1.0)))
-    st = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    bad = st.replace(pipeline_state=st.pipeline_state.replace(
-        data=st.pipeline_state.data.replace(qvel=st.pipeline_state.data.qvel.at[0].set(jnp.nan))))
-    step = jax.jit(env.step)
-    out = step(bad, jnp.zeros(env.action_size))
-    assert float(out.done) == 1.0 and float(out.metrics["blowup"]) == 1.0 and float(out.reward) == 0.0
-    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(out.obs))
-    good = step(st, jnp.zeros(env.action_size))
-    assert float(good.done) == 0.0 and float(good.metrics["blowup"]) == 0.0
+def test_blowup_ends_episode_and_stays_contained(mixed):
+    """A NaN velocity in one world ends that world's episode with reward 0 and restarts it from
+    its pool entry; the other worlds step on untouched, and nothing non-finite leaves the step."""
+    env, reset, step, _, _ = mixed
+    s = reset(jax.random.split(jax.random.PRNGKey(1), MIX_W))
+    data = s.pipeline_state.data
+    bad = s.replace(pipeline_state=s.pipeline_state.replace(data=data.replace(qvel=data.qvel.at[0, 0].set(jnp.nan))))
+    a = jnp.zeros((MIX_W, env.action_size))
+    out, good = step(bad, a), step(s, a)
+    blowup, done = np.asarray(out.metrics["blowup"]), np.asarray(out.done)
+    assert blowup[0] == 1.0 and done[0] == 1.0 and float(out.reward[0]) == 0.0
+    assert np.all(blowup[1:] == 0.0) and np.all(done[1:] == 0.0)
+    np.testing.assert_array_equal(np.asarray(out.reward[1:]), np.asarray(good.reward[1:]))
+    after = (out.obs, out.pipeline_state.data.qpos, out.pipeline_state.data.qvel)
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(after))
+    np.testing.assert_array_equal(np.asarray(out.obs["state"][0]), np.asarray(s.info["fresh"]["obs"]["state"][0]))
 
 
 @pytest.mark.slow  # 1 min; test_eval_lands_and_writes_everything lands a guidance law end to end by default
@@ -135,7 +185,7 @@ def test_scripted_guidance_lands_and_is_counted():
     pad) lands both followers in `even`: landing detection, success and error metrics work. The
     paths cross; the law keeps the followers apart from Delta s alone (the one heading to -y
     climbs 10 cm higher than the one heading to +y), since a collision is a crash."""
-    env, wenv = _wrapped("even", episode_s=8.0)
+    env, wenv, _ = _wrapped("even", episode_s=8.0)
     F = env.n_followers
 
     def guide(obs):
@@ -157,25 +207,3 @@ def test_scripted_guidance_lands_and_is_counted():
     assert np.all(done.any(axis=0)) and np.all(first < env.cfg.episode_steps - 1)  # ended by landing
     assert np.all(success[first, w] == 1) and np.all(crash[first, w] == 0)
     assert np.all(err[first, w] < 5.0)
-
-
-def test_finished_worlds_restart_from_the_refreshed_pool():
-    """A finished world takes its pool entry; `refresh` draws a new pool (new starts), and the
-    step itself resets nothing (no reset in the step's program beyond the pool pick)."""
-    env, wenv = _wrapped("even", episode_s=0.04)  # 2 env steps per episode
-    F = env.n_followers
-    reset, step, refresh = jax.jit(wenv.reset), jax.jit(wenv.step), jax.jit(wenv.refresh)
-    a = jnp.zeros((W, env.action_size))
-    s0 = reset(jax.random.split(jax.random.PRNGKey(1), W))
-    pool = np.asarray(s0.info["fresh"]["obs"]["state"])
-    s = step(step(s0, a), a)  # every world's episode ends: it restarts from the pool
-    assert np.all(np.asarray(s.done) == 1)
-    np.testing.assert_array_equal(np.asarray(s.obs["state"]), pool)
-    assert not np.allclose(pool, np.asarray(s0.obs["state"]))  # the pool is not the first start
-    s = refresh(s)
-    new_pool = np.asarray(s.info["fresh"]["obs"]["state"])
-    assert not np.allclose(new_pool, pool)
-    s = step(step(s, a), a)
-    np.testing.assert_array_equal(np.asarray(s.obs["state"]), new_pool)
-    starts = new_pool.reshape(W, F, 9)[..., :2]
-    assert np.all((np.linalg.norm(starts, axis=-1) > 1.2))  # fresh ground starts, 1.5 m out

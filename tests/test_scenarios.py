@@ -1,40 +1,16 @@
-"""The scenario mix, the follower collision test and the precision reward, by hand."""
+"""The follower collision test and the precision reward, by hand (the scenario mix steps in
+test_env.py)."""
 import dataclasses
-import functools
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
+from morpholander_jax.envs import RewardConfig
 from morpholander_jax.envs.rewards import reward_terms
-from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN, collided
-from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
+from morpholander_jax.envs.scenarios import collided
 from morpholander_jax.system import Team
 
 W = 12
-
-
-def test_mix_draws_every_scenario_in_one_batch():
-    """Every third world is rough and runs `uneven`; the flat ones draw even and relocated, and a
-    relocated episode starts on the pads while an even one starts on the ground, 1.5 m away."""
-    cfg = EnvConfig(task=TaskConfig(scenario="mix", episode_s=0.2))
-    env = LandingEnv(cfg)
-    F = env.n_followers
-    rand = functools.partial(randomization_fn(env), rng=jax.random.split(jax.random.PRNGKey(3), W))
-    wenv = wrap_for_training(env, episode_length=cfg.episode_steps, randomization_fn=rand)
-    state = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(0), W))
-    scenario = np.asarray(state.info["scenario"])
-    models, _ = rand(env.sys)
-    rough = np.abs(np.asarray(models.hfield_data)).max(axis=1) > 0  # [W, nrow * ncol] per-world terrains
-    assert rough.tolist() == [i % 3 == 1 for i in range(W)]
-    assert np.all((scenario == UNEVEN) == rough)
-    assert {EVEN, UNEVEN, RELOCATED} <= set(scenario.tolist())
-    dist = np.linalg.norm(np.asarray(state.obs["state"]).reshape(W, F, 9)[..., :2], axis=-1)  # [W, F]
-    assert np.all(dist[scenario == RELOCATED] < 0.01)  # on the pads, hover target straight above
-    assert np.all(dist[scenario != RELOCATED] > 1.2)
-    onehot = np.asarray(state.obs["privileged_state"])[:, -3:]
-    np.testing.assert_array_equal(onehot.argmax(axis=1), scenario)
 
 
 def test_followers_collide_when_hulls_overlap():

@@ -1,6 +1,6 @@
 """A sweep: a base TrainConfig, the values to try, seeds, and the evaluation protocol.
 
-Experiments define `SWEEP = SweepConfig(...)` in experiments/sweep_<name>.py:
+Experiments define `SWEEP = SweepConfig(...)` in morpholander_jax/experiments/sweep_<name>.py:
   grid    "key=v1,v2,..." strings: every combination is tried;
   random  "key=uniform(a,b)" | "key=loguniform(a,b)" | "key=randint(a,b)" | "key=choice(v1,v2)":
           `samples` draws of all random keys together (with the sweep's `sample_seed`),

@@ -1,6 +1,6 @@
 """Training configuration: the environment, PPO's settings, the curriculum and the devices.
 
-Experiments (experiments/*.py) define `CONFIG = TrainConfig(...)`; the CLI applies dotted
+Experiments (morpholander_jax/experiments/*.py) define `CONFIG = TrainConfig(...)`; the CLI applies dotted
 `--set` overrides and `validate` checks everything, the batch divisibility included, before
 any environment is built.
 """

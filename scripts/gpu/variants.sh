@@ -2,12 +2,12 @@
 # equal share of the GPU's memory (at a few thousand worlds one run leaves most of the GPU idle),
 # then each exported (every kept checkpoint as policy_<env steps>.npz, the best as policy.npz)
 # and evaluated with the paper's protocol (all three experiments, 16 trials, no videos).
-#   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=experiments/gpu.py \
+#   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=morpholander_jax/experiments/gpu.py \
 #     END=580 EVAL_S=150 bash scripts/gpu/variants.sh
 # Training stops EVAL_S seconds before END; each variant's folder is copied to $OUT/<name>/
 # without its checkpoints (PACK=1: all of them in $OUT/results.tgz).
 . scripts/gpu/common.sh
-CONFIG=${CONFIG:-experiments/gpu.py}
+CONFIG=${CONFIG:-morpholander_jax/experiments/gpu.py}
 EVAL_S=${EVAL_S:-150}
 IFS=';' read -r -a variants <<< "${VARIANTS:?name:k=v k=v;name2:... }"
 n=${#variants[@]}
