@@ -55,7 +55,7 @@ def _release_compiled_programs():
 
 
 # The longest modules first, so that two xdist workers (pyproject's addopts) finish together.
-_FIRST = ("test_train_run.py", "test_sweep.py", "test_learning.py", "test_aero.py", "test_env.py", "test_team.py")
+_FIRST = ("test_train_run.py", "test_sweep.py", "test_aero.py", "test_team.py", "test_env.py")
 
 
 def pytest_collection_modifyitems(items):

@@ -90,7 +90,7 @@ def test_finished_worlds_restart_from_the_refreshed_pool(mixed):
     np.testing.assert_array_equal(np.asarray(s.info["scenario"]), np.asarray(s.info["fresh"]["info"]["scenario"]))
 
 
-@pytest.mark.slow  # the hold stage also runs in test_ppo_return_rises
+@pytest.mark.slow  # the hold stage also runs in test_train_run.py
 @pytest.mark.timeout(900)
 def test_hold_stage_starts_hovering_near_the_pads():
     env, wenv, _ = _wrapped("even", "hold")

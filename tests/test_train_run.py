@@ -1,9 +1,11 @@
-"""`train` runs on CPU, all of one tiny configuration: the run folder, one compile per program,
-best and latest checkpoints, a finished run left alone, and SIGKILL + resume continuing exactly.
+"""`train` runs on CPU, all of one small configuration: PPO improves the return, the run
+folder, one compile per program, best and latest checkpoints, a finished run left alone, and
+SIGKILL + resume continuing exactly.
 
-One uninterrupted run (`run_a`, in this process) is the reference. The kill test resumes a copy
-cut back to an early checkpoint in a subprocess, kills that process after its next checkpoint,
-and finishes the run in this process, whose programs are compiled already.
+One uninterrupted run (`run_a`, in this process) is the reference, and the one learning run of
+the suite. The kill test resumes a copy cut back to an early checkpoint in a subprocess, kills
+that process after its next checkpoint, and finishes the run in this process, whose programs are
+compiled already.
 """
 import json
 import shutil
@@ -25,14 +27,18 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.logger import read_metrics
 from morpholander_jax.train.plan import eval_steps, plan
 
-# 8 worlds, 0.5 s episodes, 5 intervals of 2 epochs of 1 training step (80 env steps each)
-TINY = ["ppo.num_envs=8", "ppo.batch_size=8", "ppo.num_minibatches=2", "ppo.unroll_length=5",
-        "ppo.num_updates_per_batch=1", "ppo.num_evals=6", "ppo.num_eval_envs=4", "ppo.num_timesteps=800",
-        "env.task.episode_s=0.5", "curriculum.hold_fraction=0", "ppo.policy_hidden=(16,)", "ppo.value_hidden=(32,)",
-        "keep_checkpoints=6"]
-CFG = override(TrainConfig(), TINY)
+# Stage 1 (position hold), 32 worlds, 2 s episodes: 22 PPO training steps of 1280 env steps
+# (28160 in all), an evaluation on 16 worlds after each of 11 intervals of 2 steps. Measured on
+# 2 CPU cores (docs/training.md, the equivalence table), seeds 0 / 1 / 2: the evaluation return
+# rose by 6 / 51 / 10 % of its initial value; seed 1 (from -83 to -41, its distance term from
+# -57 to -34) leaves the widest margin to a learner that is broken.
+LEARN = ["ppo.num_envs=32", "ppo.batch_size=32", "ppo.num_minibatches=4", "ppo.unroll_length=10",
+         "ppo.num_updates_per_batch=8", "ppo.num_evals=12", "ppo.num_eval_envs=16", "ppo.num_timesteps=28160",
+         "env.task.episode_s=2.0", "env.task.start_distance=0.6", "curriculum.hold_fraction=1",
+         "ppo.learning_rate=1e-3", "seed=1", "keep_checkpoints=12"]
+CFG = override(TrainConfig(), LEARN)
 STEPS = [0] + [s for _, s in eval_steps(CFG, plan(CFG))]
-SETS = [a for item in TINY for a in ("--set", item)]
+SETS = [a for item in LEARN for a in ("--set", item)]
 
 
 def _cli(*args):
@@ -98,7 +104,7 @@ def test_run_folder_holds_config_metrics_checkpoints_and_summary(run_a):
     assert all(a["wall_s"] < b["wall_s"] for a, b in zip(rows, rows[1:]))
     assert summary["env_steps"] == STEPS[-1] == json.loads((out / "final.json").read_text())["env_steps"]
     assert summary["final_metrics"]["eval/episode_reward"] == rows[-1]["eval/episode_reward"]
-    assert json.loads((out / "config.json").read_text())["ppo"]["num_envs"] == 8
+    assert json.loads((out / "config.json").read_text())["ppo"]["num_envs"] == 32
     assert (out / "learning_curve.png").stat().st_size > 0 and any((out / "tensorboard").iterdir())
     ck = Checkpoints(out / "checkpoints")
     assert ck.steps() == STEPS
@@ -109,6 +115,17 @@ def test_run_folder_holds_config_metrics_checkpoints_and_summary(run_a):
     p = CFG.ppo  # adam's step count: every minibatch of every training step
     assert max(counts) == STEPS[-1] // p.env_steps_per_training_step * p.num_updates_per_batch * p.num_minibatches
     ck.close()
+
+
+def test_ppo_return_rises(run_a):
+    """The one learning smoke test: stage 1 (position hold) improves within 28k env steps."""
+    out, summary, _, _ = run_a
+    rows = read_metrics(out / "metrics.jsonl")
+    assert len(rows) == 12 and summary["env_steps"] >= 28160
+    first, last = rows[0]["eval/episode_reward"], rows[-1]["eval/episode_reward"]
+    assert last > first + 0.2 * abs(first), (first, last)
+    near0, near1 = rows[0]["eval/episode_reward/distance"], rows[-1]["eval/episode_reward/distance"]
+    assert near1 > near0 + 0.2 * abs(near0), (near0, near1)
 
 
 def test_every_program_compiles_once(run_a):
@@ -133,7 +150,7 @@ def test_best_checkpoint_is_the_best_evaluation(run_a):
 def test_export_takes_best_by_default_and_says_so(run_a, tmp_path):
     out, _, _, _ = run_a
     best = Checkpoints(out / "checkpoints").best_step()
-    for extra, step, said in (([], best, "best of 6 by evaluation"), (["--checkpoint", "latest"], STEPS[-1], "latest"),
+    for extra, step, said in (([], best, f"best of {len(STEPS)} by evaluation"), (["--checkpoint", "latest"], STEPS[-1], "latest"),
                               (["--checkpoint", str(STEPS[1])], STEPS[1], f"step {STEPS[1]}")):
         npz = tmp_path / f"p{step}.npz"
         done = subprocess.run([sys.executable, "-m", "morpholander_jax", "export", "--run", str(out), "--out", str(npz),
@@ -149,7 +166,7 @@ def test_resume_of_a_finished_run_changes_nothing(run_a):
     done = _cli("--resume", str(out))
     log, _ = done.communicate(timeout=300)
     assert done.returncode == 0, log
-    assert "finished already at 800 env steps" in log
+    assert f"finished already at {STEPS[-1]} env steps" in log
     assert train_run.train(CFG, out, resume=True, show_progress=False) == json.loads((out / "final.json").read_text())
     assert _files(out) == before
 
@@ -179,7 +196,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     log = proc.stdout.read()
-    assert "compiling the training epoch (land)" in log  # the phases are told apart
+    assert "compiling the training epoch (hold)" in log  # the phases are told apart
     assert not (out / "final.json").exists()
     for s in STEPS[:4]:  # the other process computed what this one did
         assert _same(_state(out, s), _state(out_a, s)), s

@@ -74,6 +74,19 @@ class SystemConfig:
         return self.max_contacts
 
 
+def positions_and_actuation(model: mjx.Model, data: mjx.Data) -> mjx.Data:
+    """What a state at rest needs before its first tick: body, site and geom poses (the
+    observation and the pads) and the actuator forces (the leader's servo loads), without
+    collision and the constraint solve of `mjx.forward`. `mjx.step` recomputes every derived
+    quantity from qpos, qvel, act and ctrl, so the first tick is the same; the reset compiles
+    and runs at a fraction of a forward pass."""
+    data = mjx.kinematics(model, data)
+    data = mjx.com_pos(model, data)
+    data = mjx.transmission(model, data)
+    data = mjx.fwd_velocity(model, data)
+    return mjx.fwd_actuation(model, data)
+
+
 @struct.dataclass
 class TeamState:
     data: mjx.Data
@@ -232,7 +245,7 @@ class Team:
         act = data.act.at[self.follower_actadr].set(jnp.where(hover, mass[:, None] * GRAVITY / 4.0, 0.0))
         ctrl = data.ctrl.at[ix.leg_act].set(targets)
         data = data.replace(qpos=qpos, act=act, ctrl=ctrl)
-        data = mjx.forward(model, data)
+        data = positions_and_actuation(model, data)
         wind = aero.init_state(cfg.aero, jax.random.PRNGKey(0) if key is None else key)
         return TeamState(data=data, cascade=cascade, level=lev, aero=wind)
 
