@@ -19,7 +19,7 @@ evaluate each with the eval protocol, and write sweep.csv, sweep.md and sweep.pn
 Batched keys (members differing only in these train together, vmapped in one XLA program):
   {batched}
 Every other key (world and batch counts, networks, scenario, curriculum.hold_fraction, task
-geometry, env.reward.xi_radius, ...) changes the program: members differing there train one
+geometry, env.reward.proximity_radius, ...) changes the program: members differing there train one
 group after another in this process. Running a sweep again into the same --out resumes it:
 finished members are skipped, trained ones (listed in groups.json) only evaluated."""
 

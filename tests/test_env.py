@@ -10,7 +10,7 @@ import pytest
 
 from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
 from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN
-from morpholander_jax.envs.rewards import combine, reward_basis, reward_terms, weights_of
+from morpholander_jax.envs.rewards import RewardInputs, combine, reward_basis, reward_terms, weights_of
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 
 W = 4
@@ -100,11 +100,12 @@ def test_hold_stage_starts_hovering_near_the_pads():
 
 
 def test_reward_terms_by_hand():
-    cfg = RewardConfig(distance=1.0, alpha=0.5, beta=0.1, gamma=0.2, xi=2.0, xi_radius=0.05, landed=10.0, crashed=50.0)
+    cfg = RewardConfig(distance=1.0, velocity=0.5, acceleration=0.1, effort=0.2, proximity=2.0, proximity_radius=0.05,
+                       landed=10.0, crashed=50.0)
     delta = jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
                        [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
     action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])
-    terms = reward_terms(cfg, delta, action, jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0))
+    terms = reward_terms(cfg, RewardInputs(delta, action, jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0)))
     np.testing.assert_allclose(terms["distance"], -(0.5 + 0.03), rtol=1e-6)
     np.testing.assert_allclose(terms["velocity"], -0.5, rtol=1e-6)
     np.testing.assert_allclose(terms["acceleration"], -0.5, rtol=1e-6)
@@ -112,13 +113,13 @@ def test_reward_terms_by_hand():
     np.testing.assert_allclose(terms["proximity"], 2.0)  # only the second is within 5 cm
     np.testing.assert_allclose(terms["landed"], 10.0)
     np.testing.assert_allclose(terms["crashed"], 0.0)
-    crash = reward_terms(cfg, delta, action, jnp.zeros(2), jnp.array(1.0), jnp.array(0.0), jnp.array(7.0))
+    crash = reward_terms(cfg, RewardInputs(delta, action, jnp.zeros(2), jnp.array(1.0), jnp.array(0.0), jnp.array(7.0)))
     np.testing.assert_allclose(crash["crashed"], -50.0 - 7 * (0.5 + 0.03), rtol=1e-6)  # as if frozen 7 steps
-    done = reward_terms(cfg, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
-    np.testing.assert_allclose(done["landed"], 10.0 + 7 * 2.0 * 2, rtol=1e-6)  # xi for the 7 steps left
+    done = reward_terms(cfg, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
+    np.testing.assert_allclose(done["landed"], 10.0 + 7 * 2.0 * 2, rtol=1e-6)  # the proximity bonus for the 7 steps left
     at_rest = dataclasses.replace(cfg, finish_at_rest=True)
-    done = reward_terms(at_rest, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
-    # the 7 steps left at rest where each landed: the first 50 cm off (no xi), the second 3 cm
+    done = reward_terms(at_rest, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
+    # the 7 steps left at rest where each landed: the first 50 cm off (no proximity bonus), the second 3 cm
     np.testing.assert_allclose(done["landed"], 10.0 + 7 * (-0.5 + 2.0 - 0.03), rtol=1e-6)
 
 
@@ -127,7 +128,7 @@ def test_reward_basis_recombines_to_any_weights():
     """The sweep's batched reward weights: sum_k w_k basis_k equals the reward computed with w."""
     for finish_at_rest in (False, True):
         _recombines(RewardConfig(finish_at_rest=finish_at_rest),
-                    RewardConfig(distance=2.0, alpha=0.05, beta=0.3, gamma=0.0, xi=3.0, landed=1.0, crashed=7.0,
+                    RewardConfig(distance=2.0, velocity=0.05, acceleration=0.3, effort=0.0, proximity=3.0, landed=1.0, crashed=7.0,
                                  finish_at_rest=finish_at_rest))
 
 
@@ -137,11 +138,12 @@ def _recombines(cfg, other):
     action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])
     for args in [(jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0)),
                  (jnp.zeros(2), jnp.array(1.0), jnp.array(0.0)), (jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0))]:
-        basis = reward_basis(cfg, delta, action, *args, jnp.array(7.0))
-        want = sum(reward_terms(other, delta, action, *args, jnp.array(7.0)).values())
+        x = RewardInputs(delta, action, *args, jnp.array(7.0))
+        basis = reward_basis(cfg, x)
+        want = sum(reward_terms(other, x).values())
         np.testing.assert_allclose(combine(weights_of(other), basis), want, rtol=1e-6)
         np.testing.assert_allclose(combine(weights_of(cfg), basis),
-                                   sum(reward_terms(cfg, delta, action, *args, jnp.array(7.0)).values()), rtol=1e-6)
+                                   sum(reward_terms(cfg, x).values()), rtol=1e-6)
 
 def test_worlds_get_distinct_terrains_masses_and_lags():
     env = LandingEnv(EnvConfig(task=TaskConfig(scenario="uneven")))

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from morpholander_jax.envs import RewardConfig
-from morpholander_jax.envs.rewards import reward_terms
+from morpholander_jax.envs.rewards import RewardInputs, reward_terms
 from morpholander_jax.envs.scenarios import collided
 from morpholander_jax.system import Team
 
@@ -27,15 +27,15 @@ def test_followers_collide_when_hulls_overlap():
 
 
 def test_precision_term_by_hand():
-    cfg = RewardConfig(distance=1.0, alpha=0.0, beta=0.0, gamma=0.0, xi=2.0, xi_radius=0.05, precision=3.0,
-                       precision_radius=0.01, landed=10.0, crashed=50.0)
+    cfg = RewardConfig(distance=1.0, velocity=0.0, acceleration=0.0, effort=0.0, proximity=2.0, proximity_radius=0.05,
+                       precision=3.0, precision_radius=0.01, landed=10.0, crashed=50.0)
     delta = jnp.zeros((2, 9)).at[0, 0].set(0.004).at[1, 1].set(0.03)  # 4 mm and 3 cm off
     action = jnp.zeros((2, 3))
     args = (jnp.zeros(2), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0))
-    terms = reward_terms(cfg, delta, action, *args)
+    terms = reward_terms(cfg, RewardInputs(delta, action, *args))
     np.testing.assert_allclose(terms["precision"], 3.0 * (np.exp(-0.4) + np.exp(-3.0)), rtol=1e-6)
-    # finishing at rest: the 7 steps left pay xi, precision and the distance cost where each landed
+    # finishing at rest: the 7 steps left pay proximity, precision and the distance cost where each landed
     at_rest = dataclasses.replace(cfg, finish_at_rest=True)
-    done = reward_terms(at_rest, delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0))
+    done = reward_terms(at_rest, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
     per_step = 2 * 2.0 + 3.0 * (np.exp(-0.4) + np.exp(-3.0)) - (0.004 + 0.03)
     np.testing.assert_allclose(done["landed"], 10.0 + 7 * per_step, rtol=1e-6)

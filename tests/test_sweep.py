@@ -27,7 +27,7 @@ PROTOCOL = dataclasses.replace(Protocol(), experiments=("even",), trials=2, vide
 
 
 def test_grid_random_and_seeds_make_members():
-    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.alpha=0.1,0.2,0.3"),
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.velocity=0.1,0.2,0.3"),
                         random=("ppo.entropy_cost=loguniform(1e-4,1e-2)", "ppo.num_envs=choice(16,32)"),
                         samples=2, seeds=2)
     validate(sweep)
@@ -38,13 +38,13 @@ def test_grid_random_and_seeds_make_members():
     ents = {c.ppo.entropy_cost for _, c in ms}
     assert lrs == {1e-4, 1e-3} and len(ents) <= 2 and all(1e-4 <= e <= 1e-2 for e in ents)
     assert {c.seed for _, c in ms} == {0, 1}
-    assert ms[0][0] == {"ppo.learning_rate": "0.0001", "env.reward.alpha": "0.1",
+    assert ms[0][0] == {"ppo.learning_rate": "0.0001", "env.reward.velocity": "0.1",
                         "ppo.entropy_cost": ms[0][0]["ppo.entropy_cost"], "ppo.num_envs": ms[0][0]["ppo.num_envs"],
                         "seed": "0"}
 
 
 def test_members_differing_in_batched_keys_share_a_program():
-    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.xi=0.5,1.0",
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.proximity=0.5,1.0",
                                          "env.task.start_distance=1.0,1.5"), seeds=2)
     g = groups(sweep)
     assert len(g) == 2 and sorted(map(len, g)) == [8, 8]  # start_distance is structural
@@ -104,7 +104,7 @@ def _distance(a, b):
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.alpha=0.2,0.5"), seeds=1,
+    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.velocity=0.2,0.5"), seeds=1,
                         protocol=PROTOCOL, compare_sequential=True)
     out = tmp_path_factory.mktemp("sweep")
     rows = run_sweep(sweep, out, show_progress=False)
@@ -120,12 +120,12 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
     log = json.loads((out / "groups.json").read_text())
     assert len(log) == 1 and log[0]["members"] == ["m000", "m001", "m002", "m003"] and log[0]["speedup"] > 0
     text = (out / "sweep.csv").read_text().splitlines()
-    assert text[0].startswith("member,ppo.learning_rate,env.reward.alpha,seed,even_shift_cm") and len(text) == 5
+    assert text[0].startswith("member,ppo.learning_rate,env.reward.velocity,seed,even_shift_cm") and len(text) == 5
     assert "| m003 | 0.001 | 0.5 | 0 |" in (out / "sweep.md").read_text()
     assert (out / "sweep.png").stat().st_size > 0
     for m in ("m000", "m003"):
         assert (out / "members" / m / "eval" / "results.json").is_file()
-        assert run_policy(out / "members" / m).header["env_config"]["reward"]["alpha"] in (0.2, 0.5)
+        assert run_policy(out / "members" / m).header["env_config"]["reward"]["velocity"] in (0.2, 0.5)
 
 
 def _first_epoch(directory):

@@ -76,36 +76,40 @@ class TaskConfig:
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed, plus a
-    precision term that keeps paying down to millimetres: precision * exp(-e_d / precision_radius).
+    """Weights of the reward's terms, each named like its term (envs/rewards.py). The paper's
+    r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed, is distance, velocity
+    (alpha), acceleration (beta), effort (gamma) and proximity (xi); `precision` keeps paying down
+    to millimetres: precision * exp(-e_d / precision_radius).
 
     `landed` and `crashed` are one-off terms at a follower's landing and at a crash (see
     envs/rewards.py for the terminal values that keep an early end from paying).
     """
     distance: float = 1.0  # weight of e_d (the paper's 1)
-    alpha: float = 0.2  # e_v
-    beta: float = 0.01  # e_a
-    gamma: float = 0.05  # e_u
-    xi: float = 1.0  # bonus per step while e_d < xi_radius
-    xi_radius: float = 0.05  # m
+    velocity: float = 0.2  # alpha, weight of e_v
+    acceleration: float = 0.01  # beta, weight of e_a
+    effort: float = 0.05  # gamma, weight of e_u
+    proximity: float = 1.0  # xi, bonus per step while e_d < proximity_radius
+    proximity_radius: float = 0.05  # m
     precision: float = 0.0  # peak of the precision term, paid at e_d = 0
     precision_radius: float = 0.01  # m, e-folding distance of the precision term
     landed: float = 10.0
     crashed: float = 50.0
-    # When every follower has landed, the steps left to the time limit pay flat xi (False), or
-    # (True) what each follower would earn at rest where it landed: xi if within xi_radius, its
-    # precision term, minus its distance cost, so an episode's end pays for landing precision.
+    # When every follower has landed, the steps left to the time limit pay the flat proximity
+    # bonus (False), or (True) what each follower would earn at rest where it landed: proximity
+    # if within proximity_radius, its precision term, minus its distance cost, so an episode's
+    # end pays for landing precision.
     finish_at_rest: bool = False
 
     def validate(self):
         for name in REWARD_WEIGHTS:
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
-        require(self.xi_radius > 0, "xi_radius", "must be > 0")
+        require(self.proximity_radius > 0, "proximity_radius", "must be > 0")
         require(self.precision_radius > 0, "precision_radius", "must be > 0")
 
 
-# The weights of RewardConfig (every term is linear in them; the radii and finish_at_rest are not).
-REWARD_WEIGHTS = ("distance", "alpha", "beta", "gamma", "xi", "precision", "landed", "crashed")
+# The weights of RewardConfig, named like the terms they weigh (every term is linear in them; the
+# radii and finish_at_rest are not weights).
+REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "precision", "landed", "crashed")
 
 
 @dataclasses.dataclass(frozen=True)

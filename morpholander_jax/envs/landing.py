@@ -24,7 +24,7 @@ from mujoco import mjx
 from morpholander_jax.config import validate
 from morpholander_jax.envs import scenarios
 from morpholander_jax.envs.config import SCENARIOS, EnvConfig
-from morpholander_jax.envs.rewards import TERMS, WEIGHTS, reward_basis, reward_terms
+from morpholander_jax.envs.rewards import TERMS, WEIGHTS, RewardInputs, terms_and_basis
 from morpholander_jax.sim import terrain
 from morpholander_jax.system import Team
 from morpholander_jax.system.team import TeamState, quat_tilt
@@ -200,12 +200,9 @@ class LandingEnv(Env):
 
         finished = jnp.all(landed) & ~crash
         remaining = jnp.maximum(cfg.episode_steps - tick // cfg.substeps, 0).astype(jnp.float32)
-        terms = reward_terms(cfg.reward, true_delta, vel_sp, landed_now, crash.astype(jnp.float32),
-                             finished.astype(jnp.float32), remaining)
-        reward = sum(terms.values())
-        reward = jnp.where(ok, reward, 0.0)
-        basis = reward_basis(cfg.reward, true_delta, vel_sp, landed_now, crash.astype(jnp.float32),
-                             finished.astype(jnp.float32), remaining)
+        terms, basis = terms_and_basis(cfg.reward, RewardInputs(
+            true_delta, vel_sp, landed_now, crash.astype(jnp.float32), finished.astype(jnp.float32), remaining))
+        reward = jnp.where(ok, sum(terms.values()), 0.0)
         basis = {w: jnp.where(ok, b, 0.0) for w, b in basis.items()}
 
         info.update(rng=key, tick=tick, prev_target=tp, prev_target_vel=tv, prev_vel=s.vel,

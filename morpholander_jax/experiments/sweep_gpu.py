@@ -23,7 +23,7 @@ BASE = override(TrainConfig(), [
 
 SWEEP = SweepConfig(
     base=BASE,
-    grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.alpha=0.1,0.4"),
+    grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.velocity=0.1,0.4"),
     seeds=1,
     protocol=dataclasses.replace(Protocol(), experiments=("even", "uneven", "relocated"), trials=16, video=False),
     compare_sequential=True,
