@@ -1,4 +1,4 @@
-"""Aerodynamic effects: each force against hand-computed values, off means issue A's dynamics,
+"""Aerodynamic effects: each force against hand-computed values, off means the base dynamics,
 and hover thrust near the ground drops as the ground-effect model predicts."""
 import dataclasses
 import math
@@ -123,15 +123,15 @@ def hovers():
 
 
 @pytest.mark.timeout(900)
-def test_off_is_exactly_issue_a(hovers):
+def test_off_is_exactly_the_base_dynamics(hovers):
     """Aero parameters with every scale 0 add nothing: no external-force hook and the very
-    program (jaxpr) of issue A's dynamics; and the default hover applies no external force."""
+    program (jaxpr) of the base dynamics; and the default hover applies no external force."""
     (_, _, rec_off), _ = hovers
     zero = SystemConfig(aero=AeroConfig(gust_tau=5.0, ground_coeff=3.0))
     assert Team(zero)._external is None
-    issue_a = _rollout_program(SystemConfig())
-    assert _rollout_program(zero) == issue_a
-    assert _rollout_program(SystemConfig(aero=AeroConfig(ground_effect=1.0))) != issue_a
+    base = _rollout_program(SystemConfig())
+    assert _rollout_program(zero) == base
+    assert _rollout_program(SystemConfig(aero=AeroConfig(ground_effect=1.0))) != base
     assert not np.any(np.asarray(rec_off[3]))
 
 

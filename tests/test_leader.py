@@ -109,8 +109,9 @@ def test_still_gate_skips_decisions_while_moving():
 
 
 def test_tilt_gate_skips_decisions_while_level():
-    """A level leader decides nothing (session 13's relocated leader, level, raised all four feet
-    to the limit); a tilted one runs Algorithm 1; tilt_gate <= 0 is the paper's rule."""
+    """A level leader decides nothing (without the gate, a level leader whose feet all read the
+    standing load inside the raise band raises all four to the limit); a tilted one runs
+    Algorithm 1; tilt_gate <= 0 is the paper's rule."""
     cfg = LevellingConfig(start_time=0.0, still_speed=0.0, tilt_gate=0.5)
     load = jnp.full(4, 10.0)  # in the raise band
     level = levelling_step(cfg, HZ, init_levelling(cfg), load, 0.0, np.radians(0.4))

@@ -1,4 +1,4 @@
-"""Sweeps (issue D): specs and their errors, grouping by program structure, a tiny batched sweep
+"""Sweeps: specs and their errors, grouping by program structure, a tiny batched sweep
 on CPU whose members train as they would alone, and resume that skips finished members and
 only evaluates trained ones."""
 import dataclasses

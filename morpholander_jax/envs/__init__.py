@@ -1,4 +1,4 @@
-"""The landing task (issue B): a Brax environment over the issue-A team step."""
+"""The landing task: a Brax environment over the team step (system/)."""
 from morpholander_jax.envs.config import SCENARIOS, STAGES, EnvConfig, RandomizeConfig, RewardConfig, TaskConfig
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT, LandingEnv
 

@@ -1,7 +1,7 @@
 """Configuration of the landing task: scenario, timing, termination, rewards, randomization.
 
 All values are plain frozen dataclasses (see morpholander_jax.config), so every field can be set
-from the command line as `env.task.start_distance=1.0` and swept by issue D.
+from the command line as `env.task.start_distance=1.0` and swept by `sweep`.
 """
 from __future__ import annotations
 

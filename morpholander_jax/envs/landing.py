@@ -1,4 +1,4 @@
-"""The landing task as a Brax environment over the issue-A team step.
+"""The landing task as a Brax environment over the team step (system/team.py).
 
 One world: the leader and F followers. Each policy step (default 50 Hz) takes a velocity
 set-point per follower, runs `substeps` physics ticks of the team step (PID cascade, levelling,

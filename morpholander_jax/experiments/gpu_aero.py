@@ -1,4 +1,4 @@
-"""GPU size with the aerodynamic effects on (issue G): experiments/gpu.py plus ground effect,
+"""GPU size with the aerodynamic effects on: gpu.py plus ground effect,
 downwash between the followers, body drag, and per-world wind (up to 1 m/s) with 0.3 m/s gusts."""
 from morpholander_jax.config import override
 from morpholander_jax.experiments import load_experiment

@@ -1,7 +1,7 @@
 """Aerodynamic effects on the followers, as external wrenches applied inside the jitted step.
 
 Each effect has a scale in `AeroConfig` (0 = off, 1 = the published model); with every scale 0
-the team step is built without this module and the dynamics are exactly issue A's.
+the team step is built without this module and the dynamics are exactly the base team step's.
 
 - Ground effect, per rotor (gym-pybullet-drones `BaseAviary._groundEffect`, constants from its
   cf2x.urdf: gnd_eff_coeff 11.36859, prop_radius 0.023135 m):

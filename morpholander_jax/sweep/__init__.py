@@ -1,1 +1,1 @@
-"""Hyperparameter sweeps (issue D): specs, batched training of members, tables."""
+"""Hyperparameter sweeps: specs, batched training of members, tables."""

@@ -1,7 +1,7 @@
 """The sweep's tables and plot: sweep.csv, sweep.md, sweep.png.
 
 One row per member: its swept values and seed, per evaluated experiment the mean landing shift
-(cm, issue C's protocol; empty where no follower landed), success rate and crash rate, the last
+(cm, the paper's evaluation protocol; empty where no follower landed), success rate and crash rate, the last
 training epoch's landing error and return, env steps, and the wall-clock of its batched group.
 """
 from __future__ import annotations

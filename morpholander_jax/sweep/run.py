@@ -1,7 +1,7 @@
 """Run a sweep: members grouped by program structure, each group trained batched, then evaluated.
 
 Folder: sweep.json (the resolved sweep), members/<id>/ (a run folder each: config.json,
-values.json, metrics.jsonl, checkpoints/, learning_curve.png, eval/ from issue C's protocol,
+values.json, metrics.jsonl, checkpoints/, learning_curve.png, eval/ from the paper's evaluation protocol,
 row.json once finished), groups.json (wall-clock per group and, with compare_sequential, the
 batched against sequential times), sweep.csv, sweep.md and sweep.png.
 
@@ -111,7 +111,7 @@ def _save(directory: pathlib.Path, state, trainer: Trainer) -> None:
 
 
 def _evaluate_member(mid: str, values: dict, directory: pathlib.Path, sweep: SweepConfig, group_log: list) -> None:
-    """Issue C's protocol on a trained member's final checkpoint; writes its row.json."""
+    """The paper's evaluation protocol on a trained member's final checkpoint; writes its row.json."""
     entry = next(e for e in group_log if mid in e["members"])  # a member is trained in one group only
     learning_curve(directory, panels=MEMBER_PANELS)
     t0 = time.time()

@@ -1,4 +1,4 @@
-# E's benches, one process each so that each writes its bench.json before the next starts;
+# The performance benches (docs/performance.md), one process each so that each writes its bench.json before the next starts;
 # all stop at END seconds. Results under $OUT/<name>/. ONLY="env prof16k" runs just those.
 END=${END:-300}
 ONLY=${ONLY:-prof16k env train4k train16k phys64k train1k}
