@@ -19,6 +19,8 @@ SWEEP_OUT ?= runs/sweep_cpu
 TRIALS ?= 16
 EXPERIMENT ?= all
 EVAL_SET ?=
+# demo: terrain key (empty: the default terrain of morpholander_jax/demo.py, where levelling acts)
+SEED ?=
 
 .PHONY: install test test-all docs-check bench bench-gpu demo train resume export eval sweep clean
 
@@ -52,7 +54,7 @@ bench-gpu: $(STAMP)
 	$(PY) -m morpholander_jax bench --worlds 16384 --profile --out runs/bench_gpu_profile
 
 demo: $(STAMP)
-	$(PY) -m morpholander_jax demo --out runs/demo
+	$(PY) -m morpholander_jax demo --out runs/demo $(if $(SEED),--seed $(SEED))
 
 train: $(STAMP)
 	$(PY) -m morpholander_jax train $(if $(CONFIG),--config $(CONFIG)) --out $(RUN) $(foreach s,$(SET),--set $(s))
