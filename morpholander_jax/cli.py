@@ -279,11 +279,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"morpholander_jax {args.command}: error: {exc}", file=sys.stderr)
         return 2
     if args.command == "bench":
-        from morpholander_jax.bench import format_report, run_bench
+        from morpholander_jax.bench.physics import format_report, run_bench
         report = run_bench(args.worlds, args.steps, cfg, args.out)
         print(format_report(report))
         if args.profile:
-            from morpholander_jax.profile_step import format_profile, profile
+            from morpholander_jax.bench.profile import format_profile, profile
             from morpholander_jax.system import Team
             team = Team(cfg)
             rows = [r for w in args.worlds for r in profile(team, w, args.steps)]
@@ -291,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
             report["profile"] = [dataclasses.asdict(r) for r in rows]
         if args.env or args.train:
             from morpholander_jax.experiments import SHIPPED, load_experiment
-            from morpholander_jax.perf import format_perf, run_perf
+            from morpholander_jax.bench.throughput import format_perf, run_perf
             base = load_experiment(SHIPPED / "gpu.py")
             base = dataclasses.replace(base, env=dataclasses.replace(base.env, system=cfg))
             perf = run_perf(args.worlds, base, args.steps // 10 or 1, args.train_steps, args.env, args.train)

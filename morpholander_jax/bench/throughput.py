@@ -1,5 +1,5 @@
 """Env and training throughput against world count (`bench --env --train`), with compile time
-and device memory; the physics-only benchmark is `bench.py`.
+and device memory; the physics-only benchmark is `physics.py`.
 
 - env: the landing env as brax trains it (per-world randomization, fresh auto-reset), a jitted
   `lax.scan` of `steps` policy steps with random actions; env steps/s = W * steps / time, and

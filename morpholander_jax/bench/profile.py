@@ -1,7 +1,7 @@
 """Where a physics tick's time goes (`bench --profile`): one change at a time, same worlds.
 
 Rows, each a jitted `lax.scan` of `steps` ticks vmapped over W random terrains, timed as
-`bench.py` does (best of `repeats`, compile apart):
+`physics.py` does (best of `repeats`, compile apart):
 - team: the full tick (firmware cascade + levelling + `mjx.step`), as `bench` times it;
 - mjx.step: the bare MuJoCo step of the same scene and state, controls held;
 - no contacts: mjx.step with contacts disabled (what collision + contact rows cost);
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from morpholander_jax.bench import hover_worlds, timed
+from morpholander_jax.bench.physics import hover_worlds, timed
 from morpholander_jax.system import Team
 
 

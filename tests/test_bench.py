@@ -2,7 +2,7 @@
 import pytest
 
 from morpholander_jax.config import validate
-from morpholander_jax.perf import format_perf, train_config
+from morpholander_jax.bench.throughput import format_perf, train_config
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.plan import plan
 
@@ -27,7 +27,7 @@ def test_format_perf_tables():
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_profile_variants_change_what_they_name():
-    from morpholander_jax.profile_step import format_profile, profile
+    from morpholander_jax.bench.profile import format_profile, profile
     from morpholander_jax.system import SystemConfig, Team
 
     rows = profile(Team(SystemConfig()), worlds=2, steps=3, repeats=1)
