@@ -1,5 +1,6 @@
 # morpholander-jax. `make test` and `make train` set everything up on a fresh machine.
-PYTHON ?= python3
+# Python 3.12 where one runs (jax 0.11.2, as on the GPU image), else python3 (3.11: jax 0.9.2)
+PYTHON ?= $(shell python3.12 -c pass >/dev/null 2>&1 && echo python3.12 || echo python3)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
@@ -27,6 +28,8 @@ SEED ?=
 install: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@# a .venv of another Python is made anew
+	@if [ -x $(PY) ] && [ "$$($(PY) -c 'import sys; print(sys.version_info[:2])')" != "$$($(PYTHON) -c 'import sys; print(sys.version_info[:2])')" ]; then rm -rf $(VENV); fi
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[$(EXTRA)]"
