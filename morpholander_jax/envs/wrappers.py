@@ -78,10 +78,10 @@ class FreshResetWrapper(Wrapper):
     """Auto-reset finished worlds with fresh starts from a pool, not a replay of the first state.
 
     The pool (`info['fresh']`) holds one fresh reset per world, drawn by `reset_fn(new keys)`; a
-    world that finishes takes its pool entry. `refresh(state)` draws a new pool: a reset of every
-    world costs about one physics tick each, so a trainer refreshes once per unroll instead of
-    resetting every world at every step. A world that finishes twice between two refreshes
-    starts from the same pool entry again.
+    world that finishes takes its pool entry. `refresh(state)` draws a new pool (a reset of every
+    world: 3 % of an env step on 2 CPU cores, docs/performance.md); the trainer refreshes once
+    per unroll. A world that finishes twice between two refreshes starts from the same pool
+    entry again.
     """
 
     def __init__(self, env, reset_fn: Callable[[jax.Array], State]):
