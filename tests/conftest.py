@@ -14,7 +14,7 @@ if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
     os.environ["MUJOCO_GL"] = "egl"  # as the CLI does: offscreen rendering without a display
 
 # The suite compiles far more than it runs: at XLA:CPU's optimisation level 1 the landing env's
-# step compiles in 29 s instead of 40 s (9 worlds, 2 cores) and runs 17 % slower (35 ms, not 30).
+# step compiles in 28-29 s instead of 35-40 s (9 worlds, 2 cores) and runs 17-30 % slower.
 # Subprocesses that tests start inherit it through os.environ.
 FAST_COMPILE = "--xla_backend_optimization_level=1"
 if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):

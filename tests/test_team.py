@@ -139,22 +139,6 @@ def test_mjx_matches_c_mujoco(team):
     assert lead < 1e-3 and legs < 1e-2 and fol < 1e-3
 
 
-def test_worlds_batch_with_distinct_terrains(team, sim):
-    keys = jax.random.split(jax.random.PRNGKey(0), 4)
-    heights = jax.vmap(team.terrain_heights)(keys)
-    models, axes = team.with_terrains(team.mjx_model, heights)
-    fpos = jnp.broadcast_to(HOVER, (4,) + HOVER.shape)
-    init = jax.jit(jax.vmap(lambda m, h, p: team.init(m, h, p, hover=jnp.array(True)), in_axes=(axes, 0, 0)))
-    st = init(models, heights, fpos)
-    roll = jax.jit(jax.vmap(lambda m, s: team.rollout(m, s, jnp.zeros((50, 2, 3)))[0], in_axes=(axes, 0)))
-    st = roll(models, st)
-    data = np.asarray(models.hfield_data)
-    assert len({row.tobytes() for row in data}) == 4
-    leader_z = np.asarray(st.data.qpos[:, team.index.leader_qpos + 2])
-    assert np.isfinite(np.asarray(st.data.qpos)).all()
-    assert len(set(leader_z.round(5))) == 4  # each leader stands on its own ground
-
-
 def test_step_compiles_once(sim):
     before = sim.roll._cache_size()
     for heights in (FLAT, _step_terrain()):
@@ -162,10 +146,11 @@ def test_step_compiles_once(sim):
     assert sim.roll._cache_size() == before == 1
 
 
-def test_contact_limit_keeps_every_penetrating_contact(team):
-    """The default limit (24 of 72 contacts for 2 followers) only drops contacts that exert no
-    force: with every body resting on rough terrain, the unlimited scene never has as many
-    penetrating contacts as the limit, and both scenes end in the same state."""
+@pytest.fixture(scope="module")
+def rough_rest(team):
+    """4 worlds, each on its own rough terrain, every body resting on it for 0.5 s, vmapped: with
+    the default contact limit and with all 72 contacts. Per scene: (final qpos [4, nq], the
+    penetrating contacts per tick [4, CHUNK], contacts allocated), and the batched models."""
     full = Team(SystemConfig(max_contacts=0))
     heights = jax.vmap(team.terrain_heights)(jax.random.split(jax.random.PRNGKey(3), 4))
     ground = jnp.array([[1.5, 0.375, 0.0], [1.5, -0.375, 0.0]])  # followers resting on the terrain
@@ -180,10 +165,26 @@ def test_contact_limit_keeps_every_penetrating_contact(team):
             st, n = t.rollout(m, st, sp, count)
             return st.data.qpos, n
         q, n = jax.jit(jax.vmap(one, in_axes=(axes, 0)))(models, heights)
-        return q, n, mjx.make_data(t.mjx_model)._impl.contact.dist.shape[-1]
+        return (q, n, mjx.make_data(t.mjx_model)._impl.contact.dist.shape[-1]), models
 
-    q_lim, _, ncon_lim = run(team)
-    q_full, n_full, ncon_full = run(full)
+    limited, models = run(team)
+    return limited, run(full)[0], models
+
+
+def test_worlds_batch_with_distinct_terrains(team, rough_rest):
+    (q, _, _), _, models = rough_rest
+    assert len({row.tobytes() for row in np.asarray(models.hfield_data)}) == 4
+    assert np.isfinite(np.asarray(q)).all()
+    a = team.index.leader_qpos
+    pose = np.asarray(q[:, a:a + 7]).round(4)  # [4, 7] leader position and orientation
+    assert len({p.tobytes() for p in pose}) == 4  # each leader stands on its own ground
+
+
+def test_contact_limit_keeps_every_penetrating_contact(team, rough_rest):
+    """The default limit (24 of 72 contacts for 2 followers) only drops contacts that exert no
+    force: with every body resting on rough terrain, the unlimited scene never has as many
+    penetrating contacts as the limit, and both scenes end in the same state."""
+    (q_lim, _, ncon_lim), (q_full, n_full, ncon_full), _ = rough_rest
     assert (ncon_lim, ncon_full) == (team.cfg.contact_limit, 72) == (24, 72)
     assert 8 <= int(n_full.max()) < team.cfg.contact_limit
     np.testing.assert_allclose(np.asarray(q_lim), np.asarray(q_full), atol=1e-4)
