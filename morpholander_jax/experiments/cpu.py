@@ -1,10 +1,10 @@
-"""`make train` on a CPU: the `even` scenario, sized to finish in about 15 minutes on 2 cores.
+"""`make train` on a CPU: the `even` scenario, sized to finish in about 10 minutes on 2 cores.
 
 One curriculum stage (land): on 2 cores each extra stage costs another ~2.5 min of compilation.
 Few worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training
 step takes 1280 of them (200 training steps in the run, against 16 with 128 worlds x 20 steps),
-which learned faster on both seeds tried (docs/training.md). 256k env steps take about 12.5
-minutes on 2 cores.
+which learned faster on both seeds tried (docs/training.md). 256k env steps took 597 s on 2
+cores, compilation included (docs/training.md).
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
