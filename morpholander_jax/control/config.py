@@ -2,7 +2,7 @@
 
 Every literal gain and limit of the controller lives here. The defaults are the
 bitcraze/crazyflie-firmware values (platform_defaults_cf2.h, position_controller_pid.c,
-attitude_pid_controller.c, pid.c); see /work/shared/reference/facts.md, firmware section.
+attitude_pid_controller.c, pid.c).
 
 The dataclasses are frozen (hence hashable), so a config can be closed over or passed as a
 static argument to `jax.jit`; all derived numbers (dt, tick strides, filter coefficients) are

@@ -78,7 +78,7 @@ def run_policy(run: pathlib.Path, checkpoint="best") -> policy_numpy.NumpyPolicy
         state = ckpts.restore(step)
     finally:
         ckpts.close()
-    header, arrays = policy_from_state(state, cfg, {"run": str(run.resolve()), "checkpoint": step, "selected": how,
+    header, arrays = policy_from_state(state, cfg, {"run": str(run), "checkpoint": step, "selected": how,
                                                     "env_steps": _env_steps(state)})
     header = dict(header, format=policy_numpy.FORMAT, version=policy_numpy.VERSION)
     return policy_numpy.NumpyPolicy(header, {k: np.asarray(v, np.float32) for k, v in arrays.items()})
