@@ -130,12 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--set", **_SET,
                    help="override a SweepConfig field, dotted (e.g. seeds=3, base.ppo.num_envs=64, protocol.trials=4)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
-    x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX)")
+    x = sub.add_parser("export", help="write a run's policy as numpy .npz (and ONNX, and C for the Crazyflie)")
     x.add_argument("--run", type=pathlib.Path, required=True, help="run folder")
     x.add_argument("--out", type=pathlib.Path, default=None, help="policy .npz (default <run>/policy.npz)")
     x.add_argument("--checkpoint", type=_checkpoint, default="best",
                    help="best (by the evaluation's landing metrics; default), latest, or an env step")
     x.add_argument("--no-onnx", action="store_true", help="skip the .onnx written next to the .npz")
+    x.add_argument("--no-c", action="store_true", help="skip the C source (.c and .h) written next to the .npz")
     return p
 
 
@@ -228,13 +229,14 @@ def _export(args) -> int:
     if out.suffix != ".npz":
         return _fail("export", f"--out {out}: must end in .npz")
     onnx_out = None if args.no_onnx else out.with_suffix(".onnx")
+    c_out = None if args.no_c else out.with_suffix(".c")
     try:
-        header = export_run(args.run, out, args.checkpoint, onnx_out)
+        header = export_run(args.run, out, args.checkpoint, onnx_out, c_out)
     except (ValueError, PolicyFileError, FileNotFoundError) as exc:
         return _fail("export", exc)
     source = header["source"]
-    print(f"wrote {out}" + (f" and {onnx_out}" if onnx_out else "")
-          + f" (checkpoint {source['checkpoint']}: {source['selected']})")
+    written = [out] + [p for p in (onnx_out, c_out, c_out and c_out.with_suffix(".h")) if p]
+    print(f"wrote {', '.join(map(str, written))} (checkpoint {source['checkpoint']}: {source['selected']})")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Export: run -> npz -> numpy policy, parity with brax's JAX policy and with ONNX, bad files."""
+"""Export: run -> npz -> numpy policy, parity with brax's JAX policy, with ONNX and with C, bad files."""
 import json
 import os
 import pathlib
@@ -15,6 +15,7 @@ from morpholander_jax.cli import main
 from morpholander_jax.evaluate.rollout import jax_policy
 from morpholander_jax.export import export_run
 from morpholander_jax.policy_numpy import NumpyPolicy, PolicyFileError
+from c_harness import needs_cc, policy_exe, run_policy
 from policy_fixtures import F, fake_run, linear_policy
 
 from brax.training.agents.ppo.networks import make_inference_fn
@@ -27,7 +28,7 @@ def exported(tmp_path_factory):
     run = tmp_path_factory.mktemp("run")
     cfg, state, nets = fake_run(run)
     out = run / "policy.npz"
-    export_run(run, out, onnx_out=run / "policy.onnx")
+    export_run(run, out, onnx_out=run / "policy.onnx", c_out=run / "policy.c")
     return run, cfg, state, nets, out
 
 
@@ -74,6 +75,17 @@ def test_onnx_matches_numpy(exported):
     assert np.max(np.abs(got - NumpyPolicy.load(out).act(obs))) < 1e-5
 
 
+@needs_cc
+def test_exported_c_matches_numpy(exported):
+    """The run's policy.c and policy.h, compiled with cc -std=c99 -Wall -Wextra -Werror -O2."""
+    run, _, _, _, out = exported
+    assert '#include "policy.h"' in (run / "policy.c").read_text()
+    obs = _obs(32, seed=4).reshape(-1, 9)
+    policy = NumpyPolicy.load(out)
+    got = run_policy(policy_exe(run / "policy.c"), obs)
+    assert np.max(np.abs(got - policy.act(obs))) <= 1e-5 and np.std(got) > 0.05
+
+
 def test_policy_numpy_imports_no_jax():
     code = "import sys, morpholander_jax.policy_numpy; sys.exit(1 if 'jax' in sys.modules else 0)"
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
@@ -111,21 +123,29 @@ def test_bad_files_say_what_is_wrong(exported, tmp_path):
 def test_failed_export_overwrites_nothing(exported, tmp_path):
     run, _, _, _, out = exported
     target = tmp_path / "keep.npz"
-    target.write_bytes(b"previous")
+    for suffix in (".npz", ".c", ".h"):
+        target.with_suffix(suffix).write_bytes(b"previous")
     (tmp_path / "empty_run").mkdir()
     (tmp_path / "empty_run" / "config.json").write_text((run / "config.json").read_text())
     assert main(["export", "--run", str(tmp_path / "empty_run"), "--out", str(target)]) == 2
     with pytest.raises(ValueError):
         policy_numpy.save(target, NumpyPolicy.load(out).header,
                           {"obs_mean": np.full(9, np.nan), "obs_std": np.ones(9)})
-    assert target.read_bytes() == b"previous"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty_run", "keep.npz"]  # no temporary left
+    with pytest.raises(ValueError, match="C header name"):  # the C fails to generate: the npz is not written either
+        export_run(run, target, c_out=tmp_path / 'bad".c')
+    assert all(target.with_suffix(s).read_bytes() == b"previous" for s in (".npz", ".c", ".h"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty_run", "keep.c", "keep.h", "keep.npz"]  # no temporary left
 
 
-def test_cli_export_writes_both(exported, tmp_path, capsys):
+def test_cli_export_writes_npz_onnx_and_c(exported, tmp_path, capsys):
     run = exported[0]
     assert main(["export", "--run", str(run), "--out", str(tmp_path / "p.npz")]) == 0
-    assert (tmp_path / "p.npz").is_file() and (tmp_path / "p.onnx").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.c", "p.h", "p.npz", "p.onnx"]
+    assert '#include "p.h"' in (tmp_path / "p.c").read_text()
+    said = capsys.readouterr().out
+    assert all(str(tmp_path / f"p{s}") in said for s in (".npz", ".onnx", ".c", ".h"))
+    assert main(["export", "--run", str(run), "--out", str(tmp_path / "q.npz"), "--no-c", "--no-onnx"]) == 0
+    assert not any((tmp_path / f"q{s}").exists() for s in (".c", ".h", ".onnx")) and (tmp_path / "q.npz").is_file()
     assert main(["export", "--run", str(tmp_path / "nowhere")]) == 2
     assert "no config.json" in capsys.readouterr().err
 
@@ -140,7 +160,7 @@ def test_exported_files_get_the_umask_mode(exported, tmp_path, umask, mode):
     finally:
         os.umask(old)
     modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in tmp_path.iterdir()}
-    assert modes == {"p.npz": mode, "p.onnx": mode, "log.txt": mode}
+    assert modes == {"p.npz": mode, "p.onnx": mode, "p.c": mode, "p.h": mode, "log.txt": mode}
 
 
 def test_cflib_example_offline(tmp_path):

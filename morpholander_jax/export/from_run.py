@@ -92,14 +92,25 @@ def policy_arrays(policy: policy_numpy.NumpyPolicy) -> dict:
     return arrays
 
 
-def export_run(run: pathlib.Path, out: pathlib.Path, checkpoint="best", onnx_out: pathlib.Path | None = None
-               ) -> dict:
+def export_run(run: pathlib.Path, out: pathlib.Path, checkpoint="best", onnx_out: pathlib.Path | None = None,
+               c_out: pathlib.Path | None = None) -> dict:
     """Write the run's policy (`checkpoint` as in `run_policy`) to `out` (.npz) and, if asked,
-    `onnx_out`; returns the header. Every check passes before anything is written, and each file
-    is written atomically."""
+    `onnx_out` and `c_out` (.c, with its .h beside it); returns the header. Every file is generated
+    and checked before any is written, and each is written atomically."""
     policy = run_policy(run, checkpoint)
+    model = sources = None
     if onnx_out is not None:
-        from morpholander_jax.export.onnx_graph import save_onnx
-        save_onnx(policy, onnx_out)
+        from morpholander_jax.export.onnx_graph import build_model
+        model = build_model(policy)
+    if c_out is not None:
+        from morpholander_jax.export.c_source import c_paths, c_sources
+        c_out, h_out = c_paths(c_out)
+        sources = c_sources(policy, h_out.name)
     policy_numpy.save(out, policy.header, policy_arrays(policy))
+    if model is not None:
+        from morpholander_jax.export.onnx_graph import write_model
+        write_model(model, onnx_out)
+    if sources is not None:
+        from morpholander_jax.export.c_source import write_c
+        write_c(*sources, c_out, h_out)
     return policy.header

@@ -61,10 +61,14 @@ def build_model(policy: NumpyPolicy):
     return model
 
 
-def save_onnx(policy: NumpyPolicy, path: str | os.PathLike) -> pathlib.Path:
-    """Build, check and write atomically."""
-    model = build_model(policy)
+def write_model(model, path: str | os.PathLike) -> pathlib.Path:
+    """Write a built model atomically."""
     path = pathlib.Path(path)
     with atomic_write(path) as f:
         f.write(model.SerializeToString())
     return path
+
+
+def save_onnx(policy: NumpyPolicy, path: str | os.PathLike) -> pathlib.Path:
+    """Build, check and write atomically."""
+    return write_model(build_model(policy), path)

@@ -30,7 +30,7 @@ export_all() {
   for c in "$run"/checkpoints/*/; do
     step=$(basename "$c")
     [[ "$step" =~ ^[0-9]+$ ]] && timeout 60 "$PY" -m morpholander_jax export --run "$run" --checkpoint "$step" \
-      --out "$run/policy_$step.npz" --no-onnx > /dev/null 2>&1
+      --out "$run/policy_$step.npz" --no-onnx --no-c > /dev/null 2>&1
   done
   timeout 60 "$PY" -m morpholander_jax export --run "$run" --out "$run/policy.npz" --no-onnx
 }

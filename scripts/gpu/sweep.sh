@@ -8,7 +8,7 @@ bounded "$PY" -m morpholander_jax sweep $args --no-progress > "$OUT/sweep.log" 2
 stamp "sweep rc=$?"
 # each trained member's policy as a .npz too: readable elsewhere without this machine's orbax
 for m in runs/sweep_gpu/members/*/; do
-  [ -d "$m/checkpoints" ] && timeout 60 "$PY" -m morpholander_jax export --run "$m" --out "$m/policy.npz" --no-onnx > /dev/null 2>&1
+  [ -d "$m/checkpoints" ] && timeout 60 "$PY" -m morpholander_jax export --run "$m" --out "$m/policy.npz" --no-onnx --no-c > /dev/null 2>&1
 done
 stamp "members exported"
 [ -d runs/sweep_gpu ] && mkdir -p "$OUT/sweep" && cp -r runs/sweep_gpu/. "$OUT/sweep/"
