@@ -1,6 +1,9 @@
 """Command line: `python -m morpholander_jax {train,eval,export,sweep,bench,demo} ...`.
 
-Bad input gets a one-line error naming what is wrong and exit status 2, before any work.
+Bad input gets a one-line error naming what is wrong and exit status 2, before any work (for
+`train --resume` and `export`: a run folder none of whose checkpoints restores). `train` that
+cannot write (a full disk): one line naming the path, exit status 1; stopped by SIGINT or SIGTERM:
+a checkpoint where it stopped, one line, exit status 130 or 143.
 """
 from __future__ import annotations
 
@@ -139,6 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _os_error(exc: OSError) -> str:
+    """`path: reason` of an OSError, one line."""
+    if exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return " ".join(str(exc).split())
+
+
 def _fail(command: str, message) -> int:
     print(f"morpholander_jax {command}: error: {message}", file=sys.stderr)
     return 2
@@ -172,17 +182,23 @@ def _train(args) -> int:
         plan(cfg)
         init_distributed(cfg)
         check_devices(cfg)
-        if args.resume is not None:
-            from morpholander_jax.train.run import check_resumable
-            check_resumable(out)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         return _fail("train", exc)
-    from morpholander_jax.train.run import finished_summary, train
+    from morpholander_jax.train.run import NotResumable, Stopped, finished_summary, train
     if args.resume is not None and (done := finished_summary(out, total_env_steps(cfg, plan(cfg)))) is not None:
         print(f"morpholander_jax train: {out} finished already at {done['env_steps']} env steps "
               "(final.json); nothing changed", file=sys.stderr)
         return 0
-    summary = train(cfg, out, resume=args.resume is not None, show_progress=not args.no_progress)
+    try:
+        summary = train(cfg, out, resume=args.resume is not None, show_progress=not args.no_progress)
+    except NotResumable as exc:
+        return _fail("train", exc)
+    except Stopped as exc:  # SIGINT, SIGTERM: checkpointed where it stopped
+        print(f"morpholander_jax train: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except OSError as exc:  # a write failed (a full disk): the checkpoints before it are intact
+        print(f"morpholander_jax train: error: {_os_error(exc)}", file=sys.stderr)
+        return 1
     print(json.dumps(summary, indent=2))
     print(f"wrote {out}")
     return 0

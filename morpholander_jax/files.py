@@ -3,7 +3,8 @@
 `tempfile.mkstemp` creates its file with mode 0600 (private), and a rename keeps that mode, so
 files written through it came out unreadable to the group and others while every other output
 is 0666 less the umask (0644 under the usual 022). `atomic_write` creates its temporary file
-with a plain exclusive open, which applies the umask like any other write.
+with a plain exclusive open, which applies the umask like any other write. A process killed
+mid-write leaves that temporary file; `remove_leftovers` removes them.
 """
 from __future__ import annotations
 
@@ -28,3 +29,11 @@ def atomic_write(path: str | os.PathLike) -> Iterator[BinaryIO]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def remove_leftovers(path: str | os.PathLike) -> None:
+    """Remove the temporary files that `atomic_write(path)` left in processes killed mid-write
+    (only the process that owns `path` may: another's write may be under way)."""
+    path = pathlib.Path(path)
+    for tmp in path.parent.glob(f".{path.name}.*.tmp"):
+        tmp.unlink(missing_ok=True)

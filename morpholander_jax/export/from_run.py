@@ -2,7 +2,9 @@
 
 The checkpoint holds the trainer's full state; the policy is `params.policy` (brax MLP layers
 `hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
-`train.networks.pool_stats` that training uses.
+`train.networks.pool_stats` that training uses. best and latest are the best and the newest
+checkpoint whose learner restores with the policy and normaliser shapes of the run's config;
+each one skipped is named on stderr.
 """
 from __future__ import annotations
 
@@ -14,9 +16,9 @@ import numpy as np
 from morpholander_jax import policy_numpy
 from morpholander_jax.config import ConfigError, from_dict, to_dict
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
-from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.checkpoint import Checkpoints, Unreadable
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.networks import OBS_PER_FOLLOWER, pool_stats
+from morpholander_jax.train.networks import ACT_PER_FOLLOWER, OBS_PER_FOLLOWER, pool_stats
 
 
 def load_run_config(run: pathlib.Path) -> TrainConfig:
@@ -27,6 +29,39 @@ def load_run_config(run: pathlib.Path) -> TrainConfig:
         return from_dict(TrainConfig, json.loads(path.read_text()))
     except (json.JSONDecodeError, ConfigError, TypeError) as e:
         raise ValueError(f"{path}: unreadable run config ({e})") from None
+
+
+def policy_layout(cfg: TrainConfig) -> dict:
+    """name -> shape of what export reads of a learner of `cfg`: the policy's layers and the
+    normaliser of obs['state']."""
+    sizes = [OBS_PER_FOLLOWER, *cfg.ppo.policy_hidden, 2 * ACT_PER_FOLLOWER]
+    out = {}
+    for i, (n_in, n_out) in enumerate(zip(sizes, sizes[1:])):
+        out[f"params/policy/params/hidden_{i}/kernel"] = (n_in, n_out)
+        out[f"params/policy/params/hidden_{i}/bias"] = (n_out,)
+    if cfg.ppo.normalize_observations:
+        F = cfg.env.system.n_followers
+        out.update({f"normalizer_params/{k}/state": (F * OBS_PER_FOLLOWER,) for k in ("mean", "std")})
+    return out
+
+
+def check_policy_state(state: dict, cfg: TrainConfig) -> None:
+    """ValueError naming the first policy or normaliser array of `state` (orbax's nested dicts)
+    missing or not of `cfg`'s shape, or a policy layer that `cfg` has not."""
+    layers = state.get("params", {}).get("policy", {}).get("params", {}) if isinstance(state, dict) else {}
+    expected = policy_layout(cfg)
+    extra = sorted(set(layers) - {n.split("/")[3] for n in expected if n.startswith("params/")})
+    if extra:
+        raise ValueError(f"params/policy/params/{extra[0]} is not a layer of the run's config "
+                         f"(policy_hidden {list(cfg.ppo.policy_hidden)})")
+    for name, shape in expected.items():
+        node = state
+        for key in name.split("/"):
+            node = node.get(key) if isinstance(node, dict) else None
+        if node is None:
+            raise ValueError(f"{name} is missing")
+        if tuple(np.shape(node)) != shape:
+            raise ValueError(f"{name} is {list(np.shape(node))}, the run's config makes {list(shape)}")
 
 
 def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None) -> tuple[dict, dict]:
@@ -72,10 +107,19 @@ def run_policy(run: pathlib.Path, checkpoint="best") -> policy_numpy.NumpyPolicy
     cfg = load_run_config(run)
     if not (run / "checkpoints").is_dir():
         raise FileNotFoundError(f"{run}: no checkpoints/ folder")
-    ckpts = Checkpoints(run / "checkpoints")
-    try:
-        step, how = ckpts.select(checkpoint)
+    ckpts = Checkpoints(run / "checkpoints", read_only=True)
+
+    def load(step: int) -> dict:
+        ckpts.meta(step)  # a cut checkpoint fails here, before its arrays are read
         state = ckpts.restore(step)
+        try:
+            check_policy_state(state, cfg)
+        except ValueError as exc:
+            raise Unreadable(f"checkpoint {ckpts.path(step)} is not this run's: {exc}") from None
+        return state
+
+    try:
+        step, how, state = ckpts.pick(checkpoint, load)
     finally:
         ckpts.close()
     header, arrays = policy_from_state(state, cfg, {"run": str(run), "checkpoint": step, "selected": how,

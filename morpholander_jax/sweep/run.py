@@ -28,7 +28,7 @@ from morpholander_jax.export.from_run import run_policy
 from morpholander_jax.sweep import report
 from morpholander_jax.sweep.spec import SweepConfig, members
 from morpholander_jax.train.checkpoint import Checkpoints
-from morpholander_jax.train.interval import member, run_interval
+from morpholander_jax.train.interval import means, member, run_interval
 from morpholander_jax.train.plan import plan
 from morpholander_jax.train.plots import learning_curve
 from morpholander_jax.train.ppo import Trainer, env_steps, hyper_of, structure
@@ -77,7 +77,8 @@ def _train_group(trainer: Trainer, cfgs, dirs, bar) -> tuple:
             carry = trainer.start(si, ts, hyper)
             trainer.prepare(si, carry, hyper, evaluate=False)
             for _ in range(stage.evals):
-                carry, metrics, seconds = run_interval(trainer, si, carry, hyper, lambda: bar.update(1))
+                carry, sums, epochs, seconds = run_interval(trainer, si, carry, hyper, lambda: bar.update(1))
+                metrics = means(sums, epochs)
                 interval_s.append(round(seconds, 3))
                 steps += stage.steps_per_eval * trainer.env_steps_per_training_step
                 for k, f in enumerate(logs):
