@@ -23,7 +23,7 @@ EVAL_SET ?=
 # demo: terrain key (empty: the default terrain of morpholander_jax/demo.py, where levelling acts)
 SEED ?=
 
-.PHONY: install test test-all docs-check bench bench-gpu demo train resume export eval sweep clean
+.PHONY: install test test-all docs-check bench bench-gpu demo train resume soak export eval sweep clean
 
 install: $(STAMP)
 
@@ -64,6 +64,10 @@ train: $(STAMP)
 
 resume: $(STAMP)
 	$(PY) -m morpholander_jax train --resume $(RUN)
+
+# docs/training.md's kill table: a small CPU run SIGKILLed at 20 random moments, resumed after each
+soak: $(STAMP)
+	$(PY) scripts/soak_resume.py --out runs/soak
 
 export: $(STAMP)
 	$(PY) -m morpholander_jax export --run $(RUN)
