@@ -8,7 +8,10 @@ a checkpoint where it stopped, one line, exit status 130 or 143.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import importlib
+import io
 import json
 import pathlib
 import sys
@@ -278,7 +281,26 @@ def _sweep(args) -> int:
     return 0
 
 
+# mujoco-mjx's import prints these on stdout where its optional Warp backend is not installed;
+# this project runs MJX's JAX implementation, so they are noise to every command.
+WARP_NOTICES = ("Failed to import warp:", "Failed to import mujoco_warp:")
+
+
+def import_quietly(module: str, notices: tuple[str, ...] = WARP_NOTICES) -> None:
+    """Import `module` with stdout captured, then write back every captured line but `notices`."""
+    if module in sys.modules:
+        return
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(captured):
+            importlib.import_module(module)
+    finally:
+        sys.stdout.write("".join(line for line in captured.getvalue().splitlines(keepends=True)
+                                 if not line.startswith(notices)))
+
+
 def main(argv: list[str] | None = None) -> int:
+    import_quietly("mujoco.mjx.warp")  # before anything imports mujoco.mjx, which imports it
     args = build_parser().parse_args(argv)
     if args.command == "train":
         return _train(args)

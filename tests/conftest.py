@@ -20,6 +20,10 @@ FAST_COMPILE = "--xla_backend_optimization_level=1"
 if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
 
+# One CPU device here and in every subprocess a test starts (the CLI would take one per core),
+# so a run in a subprocess is the same program as the run in this process.
+os.environ.setdefault("JAX_NUM_CPU_DEVICES", "1")
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

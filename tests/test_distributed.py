@@ -1,7 +1,6 @@
 """Data-parallel training over several devices: up-front checks, and two CPU devices
-(XLA_FLAGS=--xla_force_host_platform_device_count=2, in subprocesses) against one."""
+(JAX_NUM_CPU_DEVICES=2, in subprocesses) against one."""
 import json
-import os
 import pathlib
 import subprocess
 import sys
@@ -17,7 +16,7 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.logger import read_metrics
 
 ROOT = pathlib.Path(__file__).parent.parent
-TWO = cache_env(XLA_FLAGS=os.environ["XLA_FLAGS"] + " --xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+TWO = cache_env(JAX_NUM_CPU_DEVICES="2", JAX_PLATFORMS="cpu")
 
 CHECK = """
 from morpholander_jax.config import override
@@ -29,9 +28,10 @@ for sets in (["ppo.num_envs=9", "ppo.batch_size=18", "ppo.num_minibatches=1"],
              ["ppo.num_envs=8", "ppo.batch_size=3", "ppo.num_minibatches=8"],
              ["ppo.num_envs=8", "ppo.batch_size=4", "ppo.num_minibatches=2", "ppo.num_eval_envs=5"]):
     try:
-        check_devices(override(TrainConfig(), sets))
+        check_devices(override(TrainConfig(), sets + ["ppo.max_devices_per_host=2"]))
     except ValueError as e:
         print(e)
+    print(check_devices(override(TrainConfig(), sets)))  # 0: the most devices that split evenly
 print(check_devices(override(TrainConfig(), ["ppo.num_envs=8", "ppo.batch_size=4", "ppo.num_minibatches=2"])))
 print(check_devices(override(TrainConfig(), ["ppo.num_envs=9", "ppo.batch_size=9", "ppo.num_minibatches=1",
                                              "ppo.num_eval_envs=5", "ppo.max_devices_per_host=1"])))
@@ -42,10 +42,10 @@ def test_worlds_and_batches_must_split_over_devices():
     out = subprocess.run([sys.executable, "-c", CHECK], env=TWO, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     lines = [ln for ln in out.stdout.splitlines() if ln.strip() and "warp" not in ln]  # mjx notes a missing warp
-    assert lines[0].startswith("ppo.num_envs = 9 must be a multiple of the 2 devices")
-    assert lines[1].startswith("ppo.batch_size = 3 must be a multiple of the 2 devices")
-    assert lines[2].startswith("ppo.num_eval_envs = 5 must be a multiple of the 2 devices")
-    assert lines[3:] == ["2", "1"]
+    assert lines[0].startswith("ppo.num_envs = 9 must be a multiple of the 2 devices") and lines[1] == "1"
+    assert lines[2].startswith("ppo.batch_size = 3 must be a multiple of the 2 devices") and lines[3] == "1"
+    assert lines[4].startswith("ppo.num_eval_envs = 5 must be a multiple of the 2 devices") and lines[5] == "1"
+    assert lines[6:] == ["2", "1"]
 
 
 def test_distributed_config_is_validated():

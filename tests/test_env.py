@@ -10,7 +10,7 @@ import pytest
 
 from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
 from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN
-from morpholander_jax.envs.rewards import RewardInputs, combine, reward_basis, reward_terms, weights_of
+from morpholander_jax.envs.rewards import RewardInputs, approach_distance, raw_terms, reward_terms, weights_of
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 
 W = 4
@@ -18,19 +18,30 @@ MIX_W = 9
 
 
 def _wrapped(scenario, stage="land", episode_s=0.2, worlds=W):
-    cfg = EnvConfig(task=TaskConfig(scenario=scenario, stage=stage, episode_s=episode_s))
+    # every episode starts as in evaluation (on the ground): tests/test_scenarios.py checks air starts
+    cfg = EnvConfig(task=TaskConfig(scenario=scenario, stage=stage, episode_s=episode_s, air_start_fraction=0.0))
     env = LandingEnv(cfg)
     rand = functools.partial(randomization_fn(env), rng=jax.random.split(jax.random.PRNGKey(3), worlds))
     return env, wrap_for_training(env, episode_length=cfg.episode_steps, randomization_fn=rand), rand
+
+
+def _weights(cfg: RewardConfig) -> dict:
+    return {k: jnp.float32(v) for k, v in weights_of(cfg).items()}
 
 
 @pytest.fixture(scope="module")
 def mixed():
     """reset, step and refresh of the training-wrapped env, compiled once for the module: the
     scenario mix (every third of W = 9 worlds rough and `uneven`, the flat ones `even` or
-    `relocated`), so one batch steps every scenario; 0.1 s episodes (5 env steps at 50 Hz)."""
+    `relocated`), so one batch steps every scenario; 0.1 s episodes (5 env steps at 50 Hz).
+    The step takes the reward weights as an argument (`weighted_step`), as a sweep member's
+    traced weights; `step` is it with the config's weights."""
     env, wenv, rand = _wrapped("mix", episode_s=0.1, worlds=MIX_W)
-    return env, jax.jit(wenv.reset), jax.jit(wenv.step), jax.jit(wenv.refresh), rand
+    rewrap = functools.partial(wrap_for_training, episode_length=env.cfg.episode_steps, randomization_fn=rand)
+    weighted_step = jax.jit(lambda w, s, a: rewrap(env.with_reward_weights(w)).step(s, a))
+    step = functools.partial(weighted_step, _weights(env.cfg.reward))
+    env.weighted_step = weighted_step
+    return env, jax.jit(wenv.reset), step, jax.jit(wenv.refresh), rand
 
 
 def _actions(key, n, env):
@@ -67,6 +78,63 @@ def test_every_scenario_steps_finite(mixed):
     assert int(s.info["tick"].max()) <= 2 * env.cfg.substeps
 
 
+def test_time_limit_is_a_truncation_and_a_crash_is_not(mixed):
+    """brax bootstraps the value at a truncation: the time limit sets `truncation` 1 (the env
+    itself does not end the episode on time), a crash ends it with `truncation` 0."""
+    env, reset, step, _, _ = mixed
+    s = reset(jax.random.split(jax.random.PRNGKey(1), MIX_W))
+    a = jnp.zeros((MIX_W, env.action_size))
+    for _ in range(4):
+        s = step(s, a)
+        assert np.all(np.asarray(s.done) == 0) and np.all(np.asarray(s.info["truncation"]) == 0)
+    # world 0: follower 0 put under the leader's base for the last step (a crash)
+    data = s.pipeline_state.data
+    g = env.team.index.base_geom
+    q = env.team.index.follower_qpos[0]
+    under = data.geom_xpos[0, g] - jnp.array([0.0, 0.0, 0.05])
+    s = s.replace(pipeline_state=s.pipeline_state.replace(data=data.replace(qpos=data.qpos.at[0, q:q + 3].set(under))))
+    s = step(s, a)
+    done, trunc, crash = (np.asarray(x) for x in (s.done, s.info["truncation"], s.metrics["crash"]))
+    assert done[0] == 1 and trunc[0] == 0 and crash[0] == 1
+    assert np.all(done[1:] == 1) and np.all(trunc[1:] == 1) and np.all(crash[1:] == 0)
+
+
+def test_logged_terms_sum_to_the_reward_under_any_weights(mixed):
+    """One route for the weights: under a sweep member's (traced) weights the step's reward and
+    its logged `reward/<term>` use the same weights, and the terms sum to the reward."""
+    env, reset, _, _, _ = mixed
+    s = reset(jax.random.split(jax.random.PRNGKey(2), MIX_W))
+    other = RewardConfig(distance=2.0, velocity=0.3, acceleration=0.1, effort=0.5, proximity=3.0, approach=0.25,
+                         precision=7.0, separation=0.5, landed=1.0, centred=4.0, crashed=9.0)
+    a = jax.random.uniform(jax.random.PRNGKey(4), (MIX_W, env.action_size), minval=-1, maxval=1)
+    rows = {}
+    for name, cfg in (("default", env.cfg.reward), ("other", other)):
+        out = env.weighted_step(_weights(cfg), s, a)
+        terms = {k[len("reward/"):]: np.asarray(v) for k, v in out.metrics.items() if k.startswith("reward/")}
+        np.testing.assert_allclose(sum(terms.values()), np.asarray(out.reward), rtol=1e-5, atol=1e-6)
+        rows[name] = terms
+    for k in ("distance", "velocity", "effort", "approach"):  # every world pays these each step
+        ratio = getattr(other, k) / getattr(env.cfg.reward, k) if getattr(env.cfg.reward, k) else None
+        if ratio is not None:
+            np.testing.assert_allclose(rows["other"][k], ratio * rows["default"][k], rtol=1e-5, atol=1e-6)
+        else:
+            assert np.all(rows["default"][k] == 0) and np.any(rows["other"][k] != 0)
+
+
+def test_motors_are_off_from_touchdown(mixed):
+    """From its touchdown (the first step resting on its pad) a follower gets no rotor thrust for
+    the rest of the episode (it stays on its pad, not flown off it again), whatever the policy
+    asks."""
+    env, reset, step, _, _ = mixed
+    s = reset(jax.random.split(jax.random.PRNGKey(1), MIX_W))
+    s.info["down"] = s.info["down"].at[:, 0].set(True)
+    s = step(s, jnp.ones((MIX_W, env.action_size)))
+    ctrl = np.asarray(s.pipeline_state.data.ctrl)[:, env.team.index.follower_act]  # [W, F, 4]
+    assert np.all(ctrl[:, 0] == 0.0) and np.all(ctrl[:, 1] > 0.0)
+    np.testing.assert_allclose(np.asarray(s.metrics["reward/effort"]),  # the other follower's only
+                               -env.cfg.reward.effort * np.sqrt(3.0) * env.cfg.task.action_max, rtol=1e-6)
+
+
 def test_finished_worlds_restart_from_the_refreshed_pool(mixed):
     """A finished world takes its pool entry; `refresh` draws a new pool (new starts), and the
     step itself resets nothing (no reset in the step's program beyond the pool pick)."""
@@ -99,51 +167,73 @@ def test_hold_stage_starts_hovering_near_the_pads():
     assert np.all(np.linalg.norm(np.asarray(start).reshape(W, F, 9)[..., :3], axis=-1) < env.cfg.task.hold_radius + 0.01)
 
 
+def _inputs(**kw):
+    """Two followers: one 50 cm off horizontally (0.3, 0.4), 2 cm nearer than before the step,
+    moving at 1 m/s relative to the pad; one 3 cm below its landing point, not moving."""
+    x = dict(delta=jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
+                              [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]),
+             prev_delta=jnp.array([[0.312, 0.416, 0.0], [0.0, 0.0, 0.03]]), action=jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]]),
+             pos=jnp.array([[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]), flying=jnp.ones(2), landed_now=jnp.zeros(2),
+             crashed=jnp.array(0.0), dt=0.02)
+    x.update(kw)
+    return RewardInputs(**x)
+
+
 def test_reward_terms_by_hand():
     cfg = RewardConfig(distance=1.0, velocity=0.5, acceleration=0.1, effort=0.2, proximity=2.0, proximity_radius=0.05,
-                       landed=10.0, crashed=50.0)
-    delta = jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
-                       [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
-    action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])
-    terms = reward_terms(cfg, RewardInputs(delta, action, jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0)))
+                       approach=3.0, below_scale=1.0, approach_speed=10.0, precision=4.0, precision_radius=0.01,
+                       separation=2.0, separation_radius=0.2, landed=10.0, centred=30.0, centred_radius=0.02,
+                       crashed=50.0)
+    terms = reward_terms(weights_of(cfg), cfg, _inputs())
     np.testing.assert_allclose(terms["distance"], -(0.5 + 0.03), rtol=1e-6)
     np.testing.assert_allclose(terms["velocity"], -0.5, rtol=1e-6)
     np.testing.assert_allclose(terms["acceleration"], -0.5, rtol=1e-6)
     np.testing.assert_allclose(terms["effort"], -0.2 * 1.5, rtol=1e-6)
     np.testing.assert_allclose(terms["proximity"], 2.0)  # only the second is within 5 cm
-    np.testing.assert_allclose(terms["landed"], 10.0)
-    np.testing.assert_allclose(terms["crashed"], 0.0)
-    crash = reward_terms(cfg, RewardInputs(delta, action, jnp.zeros(2), jnp.array(1.0), jnp.array(0.0), jnp.array(7.0)))
-    np.testing.assert_allclose(crash["crashed"], -50.0 - 7 * (0.5 + 0.03), rtol=1e-6)  # as if frozen 7 steps
-    done = reward_terms(cfg, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
-    np.testing.assert_allclose(done["landed"], 10.0 + 7 * 2.0 * 2, rtol=1e-6)  # the proximity bonus for the 7 steps left
-    at_rest = dataclasses.replace(cfg, finish_at_rest=True)
-    done = reward_terms(at_rest, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
-    # the 7 steps left at rest where each landed: the first 50 cm off (no proximity bonus), the second 3 cm
-    np.testing.assert_allclose(done["landed"], 10.0 + 7 * (-0.5 + 2.0 - 0.03), rtol=1e-6)
+    np.testing.assert_allclose(terms["approach"], 3.0 * 0.02 / 0.02, rtol=1e-5)  # 2 cm closer in 20 ms: 1 m/s
+    capped = reward_terms(weights_of(cfg), dataclasses.replace(cfg, approach_speed=0.4), _inputs())
+    np.testing.assert_allclose(capped["approach"], 3.0 * 0.4, rtol=1e-5)  # 1 m/s pays as 0.4 m/s
+    np.testing.assert_allclose(terms["precision"], 4.0 * (np.exp(-50.0) + np.exp(-3.0)), rtol=1e-6)
+    assert float(terms["landed"]) == 0.0 and float(terms["centred"]) == 0.0 and float(terms["crashed"]) == 0.0
+    assert float(terms["separation"]) == 0.0  # 1 m apart, beyond separation_radius
+    # 15 cm apart: each pays 1 - 0.15 / 0.2 = 0.25; the one down on its pad (not flying) pays none
+    close = _inputs(pos=jnp.array([[0.0, 0.0, 0.5], [0.09, 0.12, 0.5]]))
+    np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, close)["separation"], -2.0 * 2 * 0.25, rtol=1e-5)
+    close = close._replace(flying=jnp.array([1.0, 0.0]))
+    np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, close)["separation"], -2.0 * 0.25, rtol=1e-5)
+    # the second follower lands with no horizontal offset: landed 10 and centred 30 x (1 - 0)
+    landing = reward_terms(weights_of(cfg), cfg, _inputs(landed_now=jnp.array([0.0, 1.0])))
+    np.testing.assert_allclose([landing["landed"], landing["centred"]], [10.0, 30.0], rtol=1e-6)
+    # the first, 50 cm off horizontally (beyond centred_radius 2 cm), gets landed only
+    off = reward_terms(weights_of(cfg), cfg, _inputs(landed_now=jnp.array([1.0, 0.0])))
+    np.testing.assert_allclose([off["landed"], off["centred"]], [10.0, 0.0], rtol=1e-6)
+    # 5 mm off: centred 30 x (1 - 0.005 / 0.02)
+    near = _inputs(delta=jnp.zeros((2, 9)).at[1, 0].set(0.005), landed_now=jnp.array([0.0, 1.0]))
+    np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, near)["centred"], 30.0 * 0.75, rtol=1e-6)
+    crash = reward_terms(weights_of(cfg), cfg, _inputs(crashed=jnp.array(1.0)))
+    np.testing.assert_allclose(crash["crashed"], -50.0)  # once, whatever the distance or the time left
+    # a follower down on its pad (motors off) earns no per-step term
+    landed = reward_terms(weights_of(cfg), cfg, _inputs(flying=jnp.array([1.0, 0.0])))
+    np.testing.assert_allclose(landed["proximity"], 0.0)
+    np.testing.assert_allclose(landed["distance"], -0.5, rtol=1e-6)
+    np.testing.assert_allclose(landed["effort"], -0.2 * 1.0, rtol=1e-6)
 
 
+def test_approach_sums_to_the_distance_covered():
+    """Uncapped, the approach term is the difference of the potential -e_d / dt: over any path its
+    sum is (first distance - last distance) / dt, however long the path took."""
+    cfg = RewardConfig(approach_speed=1e3, below_scale=1.0)  # the path below moves up to 27.5 m/s
+    path = np.array([1.5, 1.4, 1.45, 0.9, 0.5, 0.52, 0.2, 0.05])  # e_d of one follower along an episode
+    total = 0.0
+    for before, after in zip(path[:-1], path[1:]):
+        x = _inputs(delta=jnp.zeros((1, 9)).at[0, 0].set(after), prev_delta=jnp.array([[before, 0.0, 0.0]]),
+                    action=jnp.zeros((1, 3)), pos=jnp.zeros((1, 3)), flying=jnp.ones(1), landed_now=jnp.zeros(1))
+        total += float(raw_terms(cfg, x)["approach"])
+    np.testing.assert_allclose(total, (1.5 - 0.05) / 0.02, rtol=1e-5)
+    # below_scale: a height below the landing point (delta z > 0) counts that many times
+    below = approach_distance(RewardConfig(below_scale=3.0), jnp.array([[0.3, 0.0, 0.4], [0.3, 0.0, -0.4]]))
+    np.testing.assert_allclose(below, [np.hypot(0.3, 1.2), 0.5], rtol=1e-6)
 
-def test_reward_basis_recombines_to_any_weights():
-    """The sweep's batched reward weights: sum_k w_k basis_k equals the reward computed with w."""
-    for finish_at_rest in (False, True):
-        _recombines(RewardConfig(finish_at_rest=finish_at_rest),
-                    RewardConfig(distance=2.0, velocity=0.05, acceleration=0.3, effort=0.0, proximity=3.0, landed=1.0, crashed=7.0,
-                                 finish_at_rest=finish_at_rest))
-
-
-def _recombines(cfg, other):
-    delta = jnp.array([[0.3, 0.4, 0.0, 1.0, 0.0, 0.0, 0.0, 3.0, 4.0],
-                       [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
-    action = jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]])
-    for args in [(jnp.array([0.0, 1.0]), jnp.array(0.0), jnp.array(0.0)),
-                 (jnp.zeros(2), jnp.array(1.0), jnp.array(0.0)), (jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0))]:
-        x = RewardInputs(delta, action, *args, jnp.array(7.0))
-        basis = reward_basis(cfg, x)
-        want = sum(reward_terms(other, x).values())
-        np.testing.assert_allclose(combine(weights_of(other), basis), want, rtol=1e-6)
-        np.testing.assert_allclose(combine(weights_of(cfg), basis),
-                                   sum(reward_terms(cfg, x).values()), rtol=1e-6)
 
 def test_worlds_get_distinct_terrains_masses_and_lags():
     env = LandingEnv(EnvConfig(task=TaskConfig(scenario="uneven")))
@@ -172,7 +262,7 @@ def test_blowup_ends_episode_and_stays_contained(mixed):
     a = jnp.zeros((MIX_W, env.action_size))
     out, good = step(bad, a), step(s, a)
     blowup, done = np.asarray(out.metrics["blowup"]), np.asarray(out.done)
-    assert blowup[0] == 1.0 and done[0] == 1.0 and float(out.reward[0]) == 0.0
+    assert blowup[0] == 1.0 and done[0] == 1.0 and float(out.reward[0]) == 0.0 and float(out.info["truncation"][0]) == 0
     assert np.all(blowup[1:] == 0.0) and np.all(done[1:] == 0.0)
     np.testing.assert_array_equal(np.asarray(out.reward[1:]), np.asarray(good.reward[1:]))
     after = (out.obs, out.pipeline_state.data.qpos, out.pipeline_state.data.qvel)

@@ -305,7 +305,9 @@ def test_app_makefile_copies_the_policy_before_the_firmware_build(swish, tmp_pat
     (fw / "oot.mk").write_text("all:\n\t@test -f src/policy.c && test -f src/policy.h && echo firmware build\n.PHONY: all\n")
     app = tmp_path / "app"
     shutil.copytree(ROOT / "examples" / "crazyflie_app", app, ignore=shutil.ignore_patterns("policy.[ch]", "build"))
-    done = subprocess.run(["make", f"CRAZYFLIE_BASE={tmp_path / 'fw'}", f"RUN={c_path.parent}"], cwd=app,
-                          capture_output=True, text=True, timeout=60, env=dict(os.environ, PWD=str(app)))
+    # run as a top-level make (under `make test` MAKELEVEL would make it print "Leaving directory" lines)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MAKELEVEL", "MFLAGS")}
+    done = subprocess.run(["make", "--no-print-directory", f"CRAZYFLIE_BASE={tmp_path / 'fw'}", f"RUN={c_path.parent}"],
+                          cwd=app, capture_output=True, text=True, timeout=60, env=dict(env, PWD=str(app)))
     assert done.returncode == 0 and done.stdout.strip().endswith("firmware build"), done.stdout + done.stderr
     assert (app / "src" / "policy.c").read_text() == c_path.read_text()

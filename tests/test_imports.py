@@ -1,47 +1,33 @@
-"""A dependency's optional-backend notices stay out of the project's output."""
+"""mujoco-mjx's notices about its optional Warp backend stay out of the commands' output."""
 import subprocess
 import sys
 import textwrap
 
-from morpholander_jax._quiet_imports import QuietImport, install
+from morpholander_jax.cli import import_quietly
 
 
-def _run(*args):
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=300)
+def test_a_command_prints_no_backend_notice(tmp_path):
+    """`export` with a missing run fails (exit 2) after the CLI imported mujoco.mjx."""
+    proc = subprocess.run([sys.executable, "-m", "morpholander_jax", "export", "--run", str(tmp_path / "none")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == "", proc.stdout + proc.stderr
+    assert "Failed to import" not in proc.stderr
 
 
-def test_help_prints_no_backend_notice():
-    proc = _run("-m", "morpholander_jax", "--help")
-    assert proc.returncode == 0 and proc.stdout.startswith("usage: morpholander_jax")
-    assert "Failed to import" not in proc.stdout + proc.stderr
-
-
-def test_library_import_prints_no_backend_notice():
-    """Whichever module imports mujoco.mjx first (here brax, before any of the project's): the hook
-    is in place from `import morpholander_jax` on."""
-    proc = _run("-c", "import morpholander_jax, brax.envs, morpholander_jax.system; print('done')")
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout == "done\n" and "Failed to import" not in proc.stderr
-
-
-def test_hook_drops_only_the_notices(tmp_path, monkeypatch, capsys):
+def test_import_quietly_drops_only_the_notices(tmp_path, monkeypatch, capsys):
     pkg = tmp_path / "noisy_dep"
-    (pkg / "backend").mkdir(parents=True)
-    (pkg / "__init__.py").write_text("")
-    (pkg / "backend" / "__init__.py").write_text(textwrap.dedent("""\
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(textwrap.dedent("""\
         print("Failed to import warp: No module named 'warp'")
         print("a line of its own")
         print("Failed to import mujoco_warp: No module named 'warp'")
         VALUE = 3
         """))
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(sys, "meta_path", list(sys.meta_path))
-    install("noisy_dep.backend")
-    install("noisy_dep.backend")  # a second install adds no second hook
-    assert sum(isinstance(f, QuietImport) for f in sys.meta_path if getattr(f, "module", "") == "noisy_dep.backend") == 1
-    import noisy_dep.backend
-    assert noisy_dep.backend.VALUE == 3
+    import_quietly("noisy_dep")
+    import noisy_dep
+    assert noisy_dep.VALUE == 3
     assert capsys.readouterr().out == "a line of its own\n"
-    assert not any(isinstance(f, QuietImport) and f.module == "noisy_dep.backend" for f in sys.meta_path)
-    monkeypatch.delitem(sys.modules, "noisy_dep.backend")
+    import_quietly("noisy_dep")  # imported already: nothing runs again
+    assert capsys.readouterr().out == ""
     monkeypatch.delitem(sys.modules, "noisy_dep")

@@ -1,16 +1,14 @@
-"""The follower collision test and the precision reward, by hand (the scenario mix steps in
-test_env.py)."""
-import dataclasses
+"""The crash tests by hand: two followers' hulls, a follower at the leader's base (the scenario
+mix steps in test_env.py)."""
+from types import SimpleNamespace
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from morpholander_jax.envs import RewardConfig
-from morpholander_jax.envs.rewards import RewardInputs, reward_terms
-from morpholander_jax.envs.scenarios import collided
+from morpholander_jax.envs import EnvConfig, TaskConfig
+from morpholander_jax.envs.scenarios import EVEN, RELOCATED, collided, pads_at, sample_start, touching_leader, under_leader
 from morpholander_jax.system import Team
-
-W = 12
 
 
 def test_followers_collide_when_hulls_overlap():
@@ -26,16 +24,64 @@ def test_followers_collide_when_hulls_overlap():
     assert not bool(collided(team, jnp.zeros((1, 3))))  # one follower: nothing to hit
 
 
-def test_precision_term_by_hand():
-    cfg = RewardConfig(distance=1.0, velocity=0.0, acceleration=0.0, effort=0.0, proximity=2.0, proximity_radius=0.05,
-                       precision=3.0, precision_radius=0.01, landed=10.0, crashed=50.0)
-    delta = jnp.zeros((2, 9)).at[0, 0].set(0.004).at[1, 1].set(0.03)  # 4 mm and 3 cm off
-    action = jnp.zeros((2, 3))
-    args = (jnp.zeros(2), jnp.array(0.0), jnp.array(0.0), jnp.array(7.0))
-    terms = reward_terms(cfg, RewardInputs(delta, action, *args))
-    np.testing.assert_allclose(terms["precision"], 3.0 * (np.exp(-0.4) + np.exp(-3.0)), rtol=1e-6)
-    # finishing at rest: the 7 steps left pay proximity, precision and the distance cost where each landed
-    at_rest = dataclasses.replace(cfg, finish_at_rest=True)
-    done = reward_terms(at_rest, RewardInputs(delta, action, jnp.array([1.0, 0.0]), jnp.array(0.0), jnp.array(1.0), jnp.array(7.0)))
-    per_step = 2 * 2.0 + 3.0 * (np.exp(-0.4) + np.exp(-3.0)) - (0.004 + 0.03)
-    np.testing.assert_allclose(done["landed"], 10.0 + 7 * per_step, rtol=1e-6)
+def _turned_base(team, centre):
+    """Data-like geom poses: every geom at `centre`, turned 90 deg about z (local x is world y)."""
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    n = team.mj_model.ngeom
+    data = SimpleNamespace(geom_xpos=np.tile(centre, (n, 1)), geom_xmat=np.tile(turn, (n, 1, 1)))
+    return data, turn
+
+
+def test_under_the_leader_base_is_where_the_legs_are():
+    """By hand, in the base box's frame (turned and lifted): within the footprint grown by the
+    hull radius and below the box's bottom."""
+    team = Team()
+    (sx, sy, sz), r = team.base_half_size, team.hull_radius
+    centre = np.array([0.3, -0.2, 0.25])
+    data, turn = _turned_base(team, centre)
+    local = np.array([[0.0, 0.0, -sz - 0.01],  # under the base
+                      [sx + r - 0.002, 0.0, -sz - 0.05],  # under its edge: rotor tips over the footprint
+                      [sx + r + 0.002, 0.0, -sz - 0.05],  # just clear of it
+                      [0.0, sy + r - 0.002, -0.1],  # along local y
+                      [0.0, 0.0, 0.0]])  # inside the box itself: touching, not under (below)
+    pos = centre + local @ turn.T
+    np.testing.assert_array_equal(np.asarray(under_leader(team, data, jnp.asarray(pos))),
+                                  [True, True, False, True, False])
+
+
+def test_touching_the_leader_by_hand():
+    """The hull (radius r, half height h) within 5 mm of the base box or a pad box; here every
+    box is centred at `centre`, so the largest (the base) decides."""
+    team = Team()
+    (sx, _, sz), r, h = team.base_half_size, team.hull_radius, team.hull_half_height
+    centre = np.array([0.0, 0.0, 0.2])
+    data, turn = _turned_base(team, centre)
+    local = np.array([[0.0, 0.0, sz + h + 0.004],  # resting on top (4 mm clearance)
+                      [0.0, 0.0, sz + h + 0.006],  # 6 mm above
+                      [sx + r - 0.001, 0.0, 0.0],  # at its side
+                      [sx + r + 0.001, 0.0, 0.0]])  # clear of its side
+    pos = centre + local @ turn.T
+    np.testing.assert_array_equal(np.asarray(touching_leader(team, data, jnp.asarray(pos))),
+                                  [True, False, True, False])
+
+
+def test_air_starts_hover_near_the_pads_and_never_in_relocated():
+    """task.air_start_fraction: that share of even / uneven episodes starts hovering within
+    hold_radius of the hover point above the pad (as in stage 1); relocated always starts on the
+    pads. Drawn per episode."""
+    cfg = EnvConfig(task=TaskConfig(scenario="even", air_start_fraction=0.5))
+    team = Team(cfg.system)
+    pads = np.array([1, 0])
+    heights = jnp.zeros(team.hfield_shape)
+
+    def draw(key, scenario):
+        s = sample_start(cfg, team, pads, key, heights, scenario)
+        landing = pads_at(team, s.leader_pose)[pads] + jnp.array([0.0, 0.0, team.hull_half_height])
+        return s.hover, jnp.linalg.norm(s.follower_pos - landing - jnp.array([0.0, 0.0, cfg.task.hover_height]), axis=-1)
+
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    hover, dist = (np.asarray(x) for x in jax.jit(jax.vmap(draw, in_axes=(0, None)))(keys, EVEN))
+    assert 16 < hover.sum() < 48  # about half
+    assert np.all(dist[hover] < cfg.task.hold_radius + 1e-6) and np.all(dist[~hover] > 1.0)  # else on the ground
+    hover, _ = jax.jit(jax.vmap(draw, in_axes=(0, None)))(keys, RELOCATED)
+    assert not np.any(np.asarray(hover))

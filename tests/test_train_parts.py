@@ -42,6 +42,31 @@ def test_policy_is_shared_across_followers():
     np.testing.assert_allclose(out_ab[:3], out_ac[:3], rtol=1e-6)
 
 
+@pytest.mark.parametrize("init_scale, noise_scale", [(1.0, 1.0), (0.01, 0.5)])
+def test_untrained_policy_action_statistics(init_scale, noise_scale):
+    """At initialisation, over 4096 random Delta s: brax's default (scales 1) gives set-points
+    spread over the range, the shrunk output layer (0.01) a mean set-point near 0 (a hover where
+    the follower is) with the std brax's tanh-Normal gives a raw output of 0: softplus(0) x
+    noise_scale."""
+    F = 2
+    obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
+    net = make_team_networks(F, (64, 64), (16,), noise_scale=noise_scale, init_scale=init_scale)(
+        obs_size, F * 3, running_statistics.normalize)
+    params = net.policy_network.init(jax.random.PRNGKey(0))
+    stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
+    obs = {"state": jax.random.normal(jax.random.PRNGKey(1), (2048, F * 9)),
+           "privileged_state": jnp.zeros((2048, F * 15 + 6))}
+    out = net.policy_network.apply(stats, params, obs)
+    dist = net.parametric_action_distribution
+    mean = np.asarray(jnp.tanh(out[:, :F * 3]))  # the deterministic set-point / action_max
+    std = np.asarray(dist.create_dist(out).scale)  # before the tanh
+    if init_scale == 1.0:
+        assert np.abs(mean).mean() > 0.1 and std.std() > 0.01
+    else:
+        assert np.abs(mean).mean() < 0.01 and np.abs(mean).max() < 0.05
+        np.testing.assert_allclose(std, np.log(2.0) * noise_scale, rtol=0.05)
+
+
 def test_pooled_normalizer_by_hand():
     _, obs_size = _networks(2)
     stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
@@ -61,7 +86,7 @@ def test_plan_splits_intervals_epochs_and_steps():
     per = 64 * 4 * 20
     assert [s.name for s in stages] == ["hold", "land"] and [s.evals for s in stages] == [1, 4]
     assert stages[0].steps_per_eval == -(-20000 // per) == 4 and stages[1].steps_per_eval == -(-80000 // (4 * per)) == 4
-    # an interval splits into equal epochs (the bar moves per epoch), at most 8
+    # an epoch is one training step (a stop request takes effect between two)
     assert [(s.epochs_per_eval, s.steps_per_epoch) for s in stages] == [(4, 1), (4, 1)]
     assert total_env_steps(cfg, stages) >= 100000
     assert eval_steps(cfg, stages) == [(0, 4 * per), (1, 8 * per), (1, 12 * per), (1, 16 * per), (1, 20 * per)]
@@ -69,7 +94,7 @@ def test_plan_splits_intervals_epochs_and_steps():
     assert [s.name for s in only] == ["land"] and only[0].evals == 5
     cpu = plan(override(TrainConfig(), ["ppo.num_timesteps=256000", "ppo.num_evals=5", "ppo.num_envs=32",
                                         "ppo.batch_size=32", "ppo.unroll_length=10", "curriculum.hold_fraction=0"]))
-    assert [(s.evals, s.epochs_per_eval, s.steps_per_epoch) for s in cpu] == [(4, 5, 10)]  # 50 = 5 x 10
+    assert [(s.evals, s.epochs_per_eval, s.steps_per_epoch) for s in cpu] == [(4, 50, 1)]
     with pytest.raises(ValueError, match="fewer evaluation intervals than curriculum stages"):
         plan(override(cfg, ["ppo.num_evals=2"]))
 
@@ -117,12 +142,16 @@ def test_landing_score_counts_a_crash_at_the_edge():
     env = EnvConfig()
     per_world = {"crash": np.array([0.0, 1.0, 0.0]), "blowup": np.array([0.0, 0.0, 1.0]),
                  "landing_error_cm": np.array([12.0, 3.0, 4.0]), "landed_fraction": np.array([0.5, 0.0, 0.0]),
-                 "reward": np.array([1.0, 2.0, 3.0]), "episode_steps": np.array([400.0, 100.0, 50.0])}
+                 "reward": np.array([1.0, 2.0, 3.0]), "episode_steps": np.array([400.0, 100.0, 50.0]),
+                 "landed_count": np.array([1.0, 0.0, 2.0]), "landed_shift_cm_total": np.array([3.0, 0.0, 1.5])}
     np.testing.assert_allclose(landing_score_cm(per_world, env), [12.0, 158.0, 158.0])
     m = summarize(per_world, 2.0, env)
     assert m["eval/episode_reward"] == 2.0 and m["eval/episode_reward_std"] == pytest.approx(np.std([1, 2, 3]))
     assert m["eval/episode_landing_error_cm"] == pytest.approx(19 / 3) and m["eval/avg_episode_length"] == 550 / 3
     assert m["eval/landing_score_cm"] == pytest.approx(328 / 3) and m["eval/sps"] == 3 * env.episode_steps / 2.0
+    assert m["eval/landed_shift_cm"] == pytest.approx(4.5 / 3)  # over the 3 followers landed, not the worlds
+    none = summarize({**per_world, "landed_count": np.zeros(3), "landed_shift_cm_total": np.zeros(3)}, 2.0, env)
+    assert np.isnan(none["eval/landed_shift_cm"])
 
 
 def test_config_json_round_trip():

@@ -28,7 +28,9 @@ class TaskConfig:
     mix: all three in one batch: every third world has rough terrain and runs `uneven`, the other
       worlds are flat and draw `even` or `relocated` (equal odds) at each episode's reset.
     Stage `hold` (curriculum stage 1): start within `hold_radius` of the hover point above the
-    assigned pad and hold it; `land` (stage 2): the scenario above, the target is the pad.
+    assigned pad and hold it; `land` (stage 2): the scenario above, the target is the pad, and
+    `air_start_fraction` of the even / uneven episodes start hovering as in stage 1 instead of on
+    the ground (a training curriculum: evaluation always starts on the ground).
     """
     scenario: str = "even"
     stage: str = "land"
@@ -43,6 +45,7 @@ class TaskConfig:
     leader_yaw_range: float = math.pi / 6  # rad, uniform +-
     hover_height: float = 0.3  # m above the landing point
     hold_radius: float = 0.3  # m, stage-1 start radius around the hover point
+    air_start_fraction: float = 0.3  # share of stage-2 even / uneven episodes that start hovering as in stage 1
     relocate_distance: float = 0.5  # m
     relocate_at: float = 1.5  # s after reset
     relocate_s: float = 2.0  # s of gliding
@@ -70,47 +73,54 @@ class TaskConfig:
         for name in ("land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
                      "bounds_xy", "bounds_z"):
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        require(0 <= self.air_start_fraction <= 1, "air_start_fraction",
+                f"must be in [0, 1], got {self.air_start_fraction}")
         require(0.5 * self.start_distance + self.start_jitter + 0.5 * self.start_separation < self.bounds_xy,
                 "start_distance", f"the start line must stay inside bounds_xy = {self.bounds_xy}")
 
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """Weights of the reward's terms, each named like its term (envs/rewards.py). The paper's
-    r = -e_d - alpha e_v - beta e_a - gamma e_u + xi, per follower, summed, is distance, velocity
-    (alpha), acceleration (beta), effort (gamma) and proximity (xi); `precision` keeps paying down
-    to millimetres: precision * exp(-e_d / precision_radius).
+    """Weights of the reward's terms, each named like its term (envs/rewards.py), and two radii.
 
-    `landed` and `crashed` are one-off terms at a follower's landing and at a crash (see
-    envs/rewards.py for the terminal values that keep an early end from paying).
+    The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi [e_d < 5 cm] is `distance`,
+    `velocity` (alpha), `acceleration` (beta), `effort` (gamma) and `proximity` (xi), with the
+    paper's weights 1, 0.2, 0.01, 0.05 and 1. The defaults pay the approach (closing speed), precision near the
+    target and the landing itself, and charge a crash (docs/training.md says what each was measured
+    against).
     """
-    distance: float = 1.0  # weight of e_d (the paper's 1)
-    velocity: float = 0.2  # alpha, weight of e_v
-    acceleration: float = 0.01  # beta, weight of e_a
-    effort: float = 0.05  # gamma, weight of e_u
-    proximity: float = 1.0  # xi, bonus per step while e_d < proximity_radius
+    distance: float = 0.0  # weight of -e_d per step (the paper's 1)
+    velocity: float = 0.0  # alpha, weight of -e_v (the paper's 0.2)
+    acceleration: float = 0.0  # beta, weight of -e_a (the paper's 0.01)
+    effort: float = 0.05  # gamma, weight of -e_u
+    proximity: float = 0.0  # xi, bonus per step while e_d < proximity_radius (the paper's 1)
     proximity_radius: float = 0.05  # m
-    precision: float = 0.0  # peak of the precision term, paid at e_d = 0
+    approach: float = 1.0  # per m/s of closing speed on the landing point
+    below_scale: float = 3.0  # the approach term counts a height below the landing point this many times
+    approach_speed: float = 0.5  # m/s, the closing speed beyond which the approach term pays no more
+    precision: float = 0.5  # peak of exp(-e_d / precision_radius) per step
     precision_radius: float = 0.01  # m, e-folding distance of the precision term
-    landed: float = 10.0
-    crashed: float = 50.0
-    # When every follower has landed, the steps left to the time limit pay the flat proximity
-    # bonus (False), or (True) what each follower would earn at rest where it landed: proximity
-    # if within proximity_radius, its precision term, minus its distance cost, so an episode's
-    # end pays for landing precision.
-    finish_at_rest: bool = False
+    landed: float = 20.0  # once per landing
+    centred: float = 20.0  # once per landing, times max(0, 1 - horizontal offset / centred_radius)
+    centred_radius: float = 0.06  # m, the offset from the pad's centre beyond which a landing pays landed alone
+    separation: float = 1.0  # per step, weight of -max(0, 1 - d / separation_radius) per other follower
+    separation_radius: float = 0.2  # m, centre distance below which two followers pay the separation cost
+    crashed: float = 20.0  # once per crash
 
     def validate(self):
         for name in REWARD_WEIGHTS:
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         require(self.proximity_radius > 0, "proximity_radius", "must be > 0")
         require(self.precision_radius > 0, "precision_radius", "must be > 0")
+        require(self.centred_radius > 0, "centred_radius", "must be > 0")
+        require(self.separation_radius > 0, "separation_radius", "must be > 0")
+        require(self.below_scale >= 1, "below_scale", f"must be >= 1, got {self.below_scale}")
+        require(self.approach_speed > 0, "approach_speed", f"must be > 0, got {self.approach_speed}")
 
 
-# The weights of RewardConfig, named like the terms they weigh (every term is linear in them; the
-# radii and finish_at_rest are not weights).
-REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "precision", "landed", "crashed")
-
+# The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed are not).
+REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
+                  "separation", "landed", "centred", "crashed")
 
 @dataclasses.dataclass(frozen=True)
 class RandomizeConfig:

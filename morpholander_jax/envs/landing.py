@@ -10,10 +10,21 @@ raised by `hover_height` while the scenario asks for a hover.
 Shapes: obs['state'] [F * 9] (followers major), obs['privileged_state'] [F * 15 + 6],
 action [F * 3] in [-1, 1] (scaled by task.action_max), reward and done [].
 
+Episode ends: every follower landed or a crash (terminal), or the time limit, which brax's
+EpisodeWrapper marks as a truncation (the env itself never ends an episode on time, so the value
+there is bootstrapped). A follower's motors stop at its touchdown, the first step it rests on
+its pad (the landing rule of envs/scenarios.py), for the rest of the episode, as a Crazyflie
+lands: it has landed once it has rested there for land_hold_s.
+
 The model is `self.sys`; brax's domain-randomization wrapper swaps it for each world's model
 (terrain, masses, motor lag) while tracing, so reset and step read it there and nowhere else.
+The reward weights are `self.reward_weights` (the config's); `with_reward_weights` gives the same
+env under other, possibly traced, weights (a sweep member's), so the reward and the logged
+`reward/<term>` always come from one set of weights.
 """
 from __future__ import annotations
+
+import copy
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +35,7 @@ from mujoco import mjx
 from morpholander_jax.config import validate
 from morpholander_jax.envs import scenarios
 from morpholander_jax.envs.config import SCENARIOS, EnvConfig
-from morpholander_jax.envs.rewards import TERMS, WEIGHTS, RewardInputs, terms_and_basis
+from morpholander_jax.envs.rewards import TERMS, RewardInputs, reward_terms, weights_of
 from morpholander_jax.sim import terrain
 from morpholander_jax.system import Team
 from morpholander_jax.system.team import TeamState, quat_tilt
@@ -55,6 +66,13 @@ class LandingEnv(Env):
         self.pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
         self.hover_at = scenarios.hover_schedule(cfg)  # (tick, scenario) -> 1.0 while the target is the hover point
         self._drive = scenarios.glide_drive(cfg, self.team)
+        self.reward_weights = weights_of(cfg.reward)
+
+    def with_reward_weights(self, weights: dict) -> "LandingEnv":
+        """This env with other reward weights (name -> [] number, may be traced)."""
+        env = copy.copy(self)
+        env.reward_weights = dict(weights)
+        return env
 
     # --- brax Env interface ----------------------------------------------------------------
     @property
@@ -99,13 +117,14 @@ class LandingEnv(Env):
         true_delta = jnp.concatenate([tp - p, tv - v, ta - a], axis=-1)
         return delta, true_delta, (tp, tv), s
 
-    def _privileged(self, true_delta, s, heights, landed, data, frac, scenario, hover):
-        """The critic's view [F * 15 + 6]: noiseless Delta s, attitude, terrain clearance and landed
-        flag of every follower, the leader's tilt, the episode's elapsed fraction, its scenario
-        (one-hot [3]) and whether the target is the hover point."""
+    def _privileged(self, true_delta, s, heights, rest, data, frac, scenario, hover):
+        """The critic's view [F * 15 + 6]: noiseless Delta s, attitude, terrain clearance and rest
+        [F] (the share of land_hold_s each follower has rested on its pad: 1 once landed) of every
+        follower, the leader's tilt, the episode's elapsed fraction, its scenario (one-hot [3])
+        and whether the target is the hover point."""
         sx, sy, _, _ = self.team.hfield_size
         clearance = s.pos[:, 2] - terrain.height_at(heights, s.pos[:, :2], sx, sy)
-        extra = jnp.concatenate([s.quat, clearance[:, None], landed[:, None].astype(jnp.float32)], axis=-1)
+        extra = jnp.concatenate([s.quat, clearance[:, None], rest[:, None]], axis=-1)
         tilt = quat_tilt(self.team.leader_quat(data))
         episode = jnp.stack([tilt, jnp.asarray(frac, jnp.float32), hover])
         return jnp.concatenate([true_delta.reshape(-1), extra.reshape(-1), episode,
@@ -132,15 +151,16 @@ class LandingEnv(Env):
             "prev_target": tgt,
             "prev_target_vel": jnp.zeros((F, 3)),
             "prev_vel": vel,
+            "prev_delta": tgt - self.team.sensors(ts.data).pos,
             "rest_ticks": jnp.zeros((F,), jnp.int32),
+            "down": jnp.zeros((F,), bool),
             "landed": jnp.zeros((F,), bool),
             "glide_start": start.leader_pose,
             "glide_goal": start.glide_goal,
-            "reward_basis": {w: jnp.zeros(()) for w in WEIGHTS},
         }
         delta, true_delta, _, s = self._observe(ts.data, info, hover, k_obs)
         obs = {"state": delta.reshape(-1),
-               "privileged_state": self._privileged(true_delta, s, heights, info["landed"], ts.data, 0.0, scenario,
+               "privileged_state": self._privileged(true_delta, s, heights, jnp.zeros(F), ts.data, 0.0, scenario,
                                                     hover)}
         metrics = {f"reward/{name}": jnp.zeros(()) for name in TERMS}
         metrics.update({name: jnp.zeros(()) for name in self.episode_metric_names()})
@@ -150,16 +170,19 @@ class LandingEnv(Env):
     @staticmethod
     def episode_metric_names() -> tuple[str, ...]:
         """Metrics set only on an episode's last step (their episode sum is the final value)."""
-        return ("landed_fraction", "success", "crash", "blowup", "landing_error_cm", "time_to_land_s")
+        return ("landed_fraction", "success", "crash", "blowup", "landing_error_cm", "time_to_land_s", "landed_count",
+                "landed_shift_cm_total") + tuple(
+            f"crash/{c}" for c in scenarios.CRASH_CAUSES)
 
     # --- step ------------------------------------------------------------------------------
-    def _physics(self, model, ts: TeamState, tick, vel_sp, glide_start, glide_goal, scenario):
-        """`substeps` physics ticks at fixed set-points vel_sp [F, 3]; the leader glide (relocated
-        episodes only) overrides its base pose before each tick."""
+    def _physics(self, model, ts: TeamState, tick, vel_sp, armed, glide_start, glide_goal, scenario):
+        """`substeps` physics ticks at fixed set-points vel_sp [F, 3], the motors of followers not
+        `armed` [F] stopped; the leader glide (relocated episodes only) overrides its base pose
+        before each tick."""
         def body(carry, _):
             ts, tick = carry
             ts = self._drive(ts, tick, glide_start, glide_goal, scenario)
-            return (self.team.step(model, ts, vel_sp), tick + 1), None
+            return (self.team.step(model, ts, vel_sp, armed), tick + 1), None
 
         (ts, tick), _ = jax.lax.scan(body, (ts, tick), None, length=self.cfg.substeps)
         return ts, tick
@@ -174,8 +197,8 @@ class LandingEnv(Env):
         vel_sp = jnp.clip(action.reshape(F, 3), -1.0, 1.0) * task.action_max
 
         scenario = info["scenario"]
-        ts, tick = self._physics(model, state.pipeline_state, info["tick"], vel_sp, info["glide_start"],
-                                 info["glide_goal"], scenario)
+        ts, tick = self._physics(model, state.pipeline_state, info["tick"], vel_sp, ~info["down"],
+                                 info["glide_start"], info["glide_goal"], scenario)
 
         # A physics blow-up ends this world's episode and keeps its last finite state.
         ok = _finite((ts.data.qpos, ts.data.qvel, ts.data.act))
@@ -185,29 +208,31 @@ class LandingEnv(Env):
         hover = self.hover_at(tick, scenario)
         delta, true_delta, (tp, tv), s = self._observe(ts.data, info, hover, k_obs)
 
-        # Landing: resting on the assigned pad for land_hold_s.
+        # Landing: the motors stop at the first step resting on the assigned pad (touchdown); landed
+        # after resting there for land_hold_s.
         horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
         resting = scenarios.resting(horiz, s.pos[:, 2] - tp[:, 2], jnp.linalg.norm(s.vel, axis=-1), hover,
                                     self.pad_half, task.land_height, task.land_speed)
         rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
         hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)
+        down = info["down"] | resting
         landed = info["landed"] | (rest_ticks >= hold_ticks)
         landed_now = (landed & ~info["landed"]).astype(jnp.float32)
 
-        crash = scenarios.crashed(cfg, team, ts.data, s, heights) | ~ok
-        steps_done = tick >= cfg.episode_steps * cfg.substeps
-        done = jnp.all(landed) | crash | steps_done
+        causes = scenarios.crash_causes(cfg, team, ts.data, s, heights)
+        crash = jnp.any(jnp.stack(list(causes.values()))) | ~ok
+        done = jnp.all(landed) | crash  # the time limit is EpisodeWrapper's (a truncation)
+        timeout = tick >= cfg.episode_steps * cfg.substeps
 
-        finished = jnp.all(landed) & ~crash
-        remaining = jnp.maximum(cfg.episode_steps - tick // cfg.substeps, 0).astype(jnp.float32)
-        terms, basis = terms_and_basis(cfg.reward, RewardInputs(
-            true_delta, vel_sp, landed_now, crash.astype(jnp.float32), finished.astype(jnp.float32), remaining))
-        reward = jnp.where(ok, sum(terms.values()), 0.0)
-        basis = {w: jnp.where(ok, b, 0.0) for w, b in basis.items()}
+        terms = reward_terms(self.reward_weights, cfg.reward, RewardInputs(
+            true_delta, info["prev_delta"], vel_sp, s.pos, (~info["down"]).astype(jnp.float32), landed_now,
+            crash.astype(jnp.float32), self.policy_dt))
+        terms = {name: jnp.where(ok, value, 0.0) for name, value in terms.items()}
+        reward = sum(terms.values())
 
-        info.update(rng=key, tick=tick, prev_target=tp, prev_target_vel=tv, prev_vel=s.vel,
-                    rest_ticks=rest_ticks, landed=landed, reward_basis=basis)
-        end = done.astype(jnp.float32)
+        info.update(rng=key, tick=tick, prev_target=tp, prev_target_vel=tv, prev_vel=s.vel, prev_delta=true_delta[:, :3],
+                    rest_ticks=rest_ticks, down=down, landed=landed)
+        end = (done | timeout).astype(jnp.float32)  # the episode's last step: its metrics are set
         metrics = dict(state.metrics)  # keep keys wrappers add (brax's evaluator adds "reward")
         metrics.update({f"reward/{name}": value for name, value in terms.items()})
         metrics.update(
@@ -217,10 +242,15 @@ class LandingEnv(Env):
             blowup=end * ~ok,
             landing_error_cm=end * 100.0 * jnp.mean(horiz),
             time_to_land_s=end * jnp.where(jnp.all(landed), tick / cfg.system.physics_hz, task.episode_s),
+            # the evaluation's landing shift: the summed horizontal offsets of the followers landed, and their count
+            landed_count=end * jnp.sum(landed),
+            landed_shift_cm_total=end * 100.0 * jnp.sum(jnp.where(landed, horiz, 0.0)),
         )
+        metrics.update({f"crash/{c}": end * (hit & ok) for c, hit in causes.items()})
         frac = tick / (cfg.episode_steps * cfg.substeps)
         obs = {"state": jnp.where(ok, delta, 0.0).reshape(-1),
-               "privileged_state": self._privileged(true_delta, s, heights, landed, ts.data, frac, scenario, hover)}
+               "privileged_state": self._privileged(true_delta, s, heights, jnp.minimum(rest_ticks / hold_ticks, 1.0),
+                                                    ts.data, frac, scenario, hover)}
         obs = jax.tree.map(lambda x: jnp.where(jnp.isfinite(x), x, 0.0), obs)
         return state.replace(pipeline_state=ts, obs=obs, reward=reward, done=done.astype(jnp.float32),
                              metrics=metrics, info=info)

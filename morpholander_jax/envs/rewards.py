@@ -1,18 +1,34 @@
 """The reward: named terms whose weights carry the same names (RewardConfig).
 
-One step's inputs are a `RewardInputs`. The per-step reward is negative far from the pads, so an
-episode's end must not pay by itself: a crash costs `crashed` plus the distance cost of the
-remaining steps as if the followers stayed where they crashed, and finishing early earns the
-proximity bonus of the remaining steps (with `finish_at_rest`, what each follower would earn at
-rest where it landed, so precision pays). `precision` rises steeply towards the target
-(e-folding `precision_radius`, 1 cm by default).
+Per follower, summed over the followers:
+- the paper's per-step terms: distance -e_d, velocity -e_v (alpha), acceleration -e_a (beta),
+  effort -e_u (gamma), proximity +1 while e_d < proximity_radius (xi);
+- approach: the follower's closing speed on its landing point, (e_w before the step - e_w
+  after) / policy dt, in m/s, where e_w is e_d with the height below the landing point counted
+  `below_scale` times (below the pads are the leader's base and legs), capped at
+  `approach_speed`. Uncapped it is the difference of the potential -e_w / dt, whose episode sum
+  is fixed by where the follower starts and ends: it pays for getting there, not for how long
+  the flight takes, and an episode's end by itself (a crash, a time-out) earns nothing. The cap
+  leaves flying faster than approach_speed unpaid, so that the follower arrives no faster;
+- precision: exp(-e_d / precision_radius) per step, steepest at the target;
+- landed: 1 once, at the step a follower lands;
+- centred: once, at the same step, max(0, 1 - its horizontal offset / centred_radius): every
+  centimetre nearer the pad's centre pays the same, so that the touchdown point (the motors stop
+  there) is worth aiming;
+- separation: per step, -max(0, 1 - d / separation_radius) for each other follower at distance
+  d (centres): a cost that rises before two hulls meet, so that the followers, whose paths
+  cross, learn to keep apart before the collision ends the episode;
+- crashed: -1 once, at the step an episode ends in a crash (a collision of two followers
+  included).
 
-Every term is linear in the weights (the radii and finish_at_rest are not weights). `_parts`
-computes the step's raw quantities once, as (term, weight, coefficient) triples; the terms
-(`reward_terms`, logged as `reward/<name>`) and the basis (`reward_basis`: the reward with one
-weight at 1 and the others at 0) are both sums over them, so the reward under any weights w is
-sum_k w_k * basis_k (`combine`). The environment records the basis, and a sweep trains members
-with different weights on one batch of worlds by recombining it (envs/wrappers.py, `Reweighted`).
+A follower's motors are off from its touchdown (envs/landing.py): it earns no per-step term
+after that, and its landing pays `landed` once it has rested on the pad for land_hold_s. The
+time limit is a truncation (brax bootstraps the value there), not a terminal state, so no term
+needs to stand in for the steps an episode does not run.
+
+`reward_terms(weights, radii, inputs)` takes the weights as a dict (`weights_of(cfg)`); inside a
+sweep they are traced per member, and the reward the policy learns from is the sum of the terms
+that the environment logs as `reward/<name>`.
 """
 from __future__ import annotations
 
@@ -24,75 +40,67 @@ import jax.numpy as jnp
 from morpholander_jax.envs.config import REWARD_WEIGHTS as WEIGHTS
 from morpholander_jax.envs.config import RewardConfig
 
-# The logged terms: each weight's own term (`landed` also holds the steps left after every
-# follower landed, `crashed` the frozen distance cost of the steps left after a crash).
-TERMS = WEIGHTS
+TERMS = WEIGHTS  # every weight weighs the term of its own name
 
 
 class RewardInputs(NamedTuple):
-    """One step of one world. F followers."""
-    delta: jax.Array  # [F, 9] pad state minus follower state: position, velocity, acceleration
+    """One step of one world. F followers; true (noiseless) quantities."""
+    delta: jax.Array  # [F, 9] landing point state minus follower state after the step: position, velocity, acceleration
+    prev_delta: jax.Array  # [F, 3] landing point minus follower position before the step
     action: jax.Array  # [F, 3] velocity set-point, m/s
+    pos: jax.Array  # [F, 3] follower positions after the step, world frame
+    flying: jax.Array  # [F] 1.0 where the follower had not touched down before this step (motors on)
     landed_now: jax.Array  # [F] 1.0 where the follower landed at this step
     crashed: jax.Array  # [] 1.0 if the episode ends in a crash at this step
-    finished: jax.Array  # [] 1.0 if every follower is down (the episode ends early)
-    remaining: jax.Array  # [] policy steps left to the time limit
+    dt: float  # s, policy step
 
 
 def _norm(x: jax.Array) -> jax.Array:
     return jnp.linalg.norm(x, axis=-1)
 
 
-def _parts(cfg: RewardConfig, x: RewardInputs) -> list[tuple[str, str, jax.Array]]:
-    """(term, weight, [F] coefficient): term `t` is the sum of weight * coefficient over its parts."""
+def approach_distance(cfg: RewardConfig, delta: jax.Array) -> jax.Array:
+    """e_w [F]: the distance of delta [F, 3] (landing point minus follower) with a height below
+    the landing point (delta z > 0) counted below_scale times."""
+    dz = jnp.where(delta[:, 2] > 0, cfg.below_scale * delta[:, 2], delta[:, 2])
+    return _norm(jnp.concatenate([delta[:, :2], dz[:, None]], axis=-1))
+
+
+def crowding(cfg: RewardConfig, pos: jax.Array) -> jax.Array:
+    """[F]: per follower, the sum over the others of max(0, 1 - d / separation_radius), d the
+    distance of the two centres. pos [F, 3]."""
+    d = _norm(pos[:, None, :] - pos[None, :, :])  # [F, F]
+    near = jnp.maximum(1.0 - d / cfg.separation_radius, 0.0)
+    return jnp.sum(near, axis=1) - 1.0  # without the follower itself (d = 0 there)
+
+
+def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
+    """Each term with its weight at 1, summed over followers: name -> []. Only the radii,
+    below_scale and approach_speed of `cfg` are read here."""
     e_d = _norm(x.delta[:, 0:3])
-    inside = (e_d < cfg.proximity_radius).astype(e_d.dtype)
-    near = jnp.exp(-e_d / cfg.precision_radius)
-    after_landing = x.finished * x.remaining  # steps paid at once when every follower is down
-    after_crash = x.crashed * x.remaining
-    parts = [("distance", "distance", -e_d),
-             ("velocity", "velocity", -_norm(x.delta[:, 3:6])),  # the paper's alpha
-             ("acceleration", "acceleration", -_norm(x.delta[:, 6:9])),  # beta
-             ("effort", "effort", -_norm(x.action)),  # gamma
-             ("proximity", "proximity", inside),  # xi
-             ("precision", "precision", near),
-             ("landed", "landed", x.landed_now),
-             ("crashed", "crashed", jnp.full_like(e_d, -x.crashed / e_d.shape[0])),
-             ("crashed", "distance", -after_crash * e_d)]
-    if cfg.finish_at_rest:  # static: chosen when the step is traced
-        parts += [("landed", "proximity", after_landing * inside), ("landed", "precision", after_landing * near),
-                  ("landed", "distance", -after_landing * e_d)]
-    else:
-        parts.append(("landed", "proximity", jnp.full_like(e_d, after_landing)))
-    return parts
+    horizontal = _norm(x.delta[:, 0:2])
+    per_step = {
+        "distance": -e_d,
+        "velocity": -_norm(x.delta[:, 3:6]),
+        "acceleration": -_norm(x.delta[:, 6:9]),
+        "effort": -_norm(x.action),
+        "proximity": (e_d < cfg.proximity_radius).astype(e_d.dtype),
+        "approach": jnp.minimum((approach_distance(cfg, x.prev_delta) - approach_distance(cfg, x.delta[:, 0:3])) / x.dt,
+                                cfg.approach_speed),
+        "precision": jnp.exp(-e_d / cfg.precision_radius),
+        "separation": -crowding(cfg, x.pos),
+    }
+    terms = {name: jnp.sum(x.flying * value) for name, value in per_step.items()}
+    terms["landed"] = jnp.sum(x.landed_now)
+    terms["centred"] = jnp.sum(x.landed_now * jnp.maximum(1.0 - horizontal / cfg.centred_radius, 0.0))
+    terms["crashed"] = -x.crashed
+    return terms
 
 
-def terms_and_basis(cfg: RewardConfig, x: RewardInputs) -> tuple[dict[str, jax.Array], dict[str, jax.Array]]:
-    """(term name -> [] weighted term summed over followers, weight name -> [] basis), from one
-    evaluation of the raw quantities."""
-    terms = {t: jnp.zeros(()) for t in TERMS}
-    basis = {w: jnp.zeros(()) for w in WEIGHTS}
-    for term, weight, coef in _parts(cfg, x):
-        total = jnp.sum(coef)
-        terms[term] = terms[term] + getattr(cfg, weight) * total
-        basis[weight] = basis[weight] + total
-    return terms, basis
-
-
-def reward_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
-    """Every term summed over followers: name -> []."""
-    return terms_and_basis(cfg, x)[0]
-
-
-def reward_basis(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
-    """Weight name -> [] reward with that weight 1 and every other weight 0 (radii kept)."""
-    return terms_and_basis(cfg, x)[1]
+def reward_terms(weights: dict, cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
+    """Every weighted term: name -> [] (weights: name -> [] number, may be traced)."""
+    return {name: weights[name] * value for name, value in raw_terms(cfg, x).items()}
 
 
 def weights_of(cfg: RewardConfig) -> dict[str, float]:
     return {w: getattr(cfg, w) for w in WEIGHTS}
-
-
-def combine(weights: dict, basis: dict) -> jax.Array:
-    """sum_k weights[k] * basis[k]; weights may be traced (one member of a sweep)."""
-    return sum(weights[w] * basis[w] for w in WEIGHTS)

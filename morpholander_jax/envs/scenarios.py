@@ -100,7 +100,7 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
                  heights: jax.Array, scenario: jax.Array) -> Start:
     task = cfg.task
     F = len(assigned_pad)
-    k_leader, k_yaw, k_fol, k_fyaw, k_goal = jax.random.split(key, 5)
+    k_leader, k_yaw, k_fol, k_fyaw, k_goal, k_air = jax.random.split(key, 6)
     # The leader and the followers' start line sit either side of the terrain centre, so that both
     # have start_distance / 2 of margin to the terrain edge.
     leader_xy = jnp.array([-0.5 * task.start_distance, 0.0]) + _disc(k_leader, task.leader_jitter)
@@ -109,8 +109,9 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     landing = pads_at(team, pose)[assigned_pad] + jnp.array([0.0, 0.0, team.hull_half_height])  # [F, 3]
     follower_yaw = jax.random.uniform(k_fyaw, (F,), minval=-math.pi / 6, maxval=math.pi / 6)
 
+    in_air = landing + jnp.array([0.0, 0.0, task.hover_height]) + _ball(k_fol, task.hold_radius, (F,))
     if task.stage == "hold":
-        follower_pos = landing + jnp.array([0.0, 0.0, task.hover_height]) + _ball(k_fol, task.hold_radius, (F,))
+        follower_pos = in_air
         hover = jnp.array(True)
     else:
         side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
@@ -120,6 +121,9 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
         on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
         follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
         hover = jnp.array(False)
+        if task.air_start_fraction > 0:  # static: a start hovering near the pads instead of on the ground
+            hover = jax.random.bernoulli(k_air, task.air_start_fraction) & (scenario != RELOCATED)
+            follower_pos = jnp.where(hover, in_air, follower_pos)
 
     angle = jax.random.uniform(k_goal, (), minval=-math.pi, maxval=math.pi)
     goal_xy = leader_xy + task.relocate_distance * jnp.array([jnp.cos(angle), jnp.sin(angle)])
@@ -188,14 +192,48 @@ def collided(team: Team, pos: jax.Array) -> jax.Array:
     return jnp.any(near)
 
 
-def crashed(cfg: EnvConfig, team: Team, data, sensors, heights) -> jax.Array:
-    """[] bool: some follower flipped past crash_tilt, left the bounds, met the terrain faster
-    than crash_speed, or two followers collided."""
+def _in_box(data, geom: int, half: np.ndarray, pos: jax.Array, grow: np.ndarray) -> jax.Array:
+    """[F] bool: pos [F, 3] inside box geom `geom` (half sizes [3]) grown by `grow` [3]."""
+    local = (pos - data.geom_xpos[geom]) @ data.geom_xmat[geom]  # [F, 3] in the box's frame
+    return jnp.all(jnp.abs(local) < half + grow, axis=-1)
+
+
+def under_leader(team: Team, data, pos: jax.Array) -> jax.Array:
+    """[F] bool: the follower's centre is below the leader's base, within the base's footprint
+    grown by the hull radius: where the legs are. pos [F, 3]."""
+    g = team.index.base_geom
+    local = (pos - data.geom_xpos[g]) @ data.geom_xmat[g]
+    half = team.base_half_size
+    inside = jnp.all(jnp.abs(local[:, :2]) < half[:2] + team.hull_radius, axis=-1)
+    return inside & (local[:, 2] < -half[2])
+
+
+def touching_leader(team: Team, data, pos: jax.Array) -> jax.Array:
+    """[F] bool: the follower's hull (radius hull_radius, half height hull_half_height) is within
+    5 mm of the leader's base or a pad (boxes). pos [F, 3]."""
+    ix = team.index
+    grow = np.array([team.hull_radius, team.hull_radius, team.hull_half_height + 0.005])
+    boxes = [(ix.base_geom, team.base_half_size)] + [(g, team.pad_half_box[i]) for i, g in enumerate(ix.pad_geom)]
+    return jnp.any(jnp.stack([_in_box(data, g, half, pos, grow) for g, half in boxes]), axis=0)
+
+
+CRASH_CAUSES = ("terrain", "leader", "legs", "tilt", "bounds", "collision")
+
+
+def crash_causes(cfg: EnvConfig, team: Team, data, sensors, heights) -> dict[str, jax.Array]:
+    """CRASH_CAUSES -> [] bool, the ways an episode ends in a crash: some follower met the
+    terrain faster than crash_speed, met the leader's base or pads faster than crash_speed, flew
+    under the leader's base (into its legs), flipped past crash_tilt, left the bounds; or two
+    followers collided."""
     task = cfg.task
     sx, sy, _, _ = team.hfield_size
     pos, vel = sensors.pos, sensors.vel
     clearance = pos[:, 2] - terrain.height_at(heights, pos[:, :2], sx, sy) - team.hull_half_height
-    hit = (clearance < 0.005) & (jnp.linalg.norm(vel, axis=-1) > task.crash_speed)
-    flipped = quat_tilt(sensors.quat) > task.crash_tilt
+    fast = jnp.linalg.norm(vel, axis=-1) > task.crash_speed
     out = (jnp.max(jnp.abs(pos[:, :2]), axis=-1) > task.bounds_xy) | (pos[:, 2] > task.bounds_z)
-    return jnp.any(hit | flipped | out) | collided(team, pos)
+    return {"terrain": jnp.any((clearance < 0.005) & fast),
+            "leader": jnp.any(touching_leader(team, data, pos) & fast),
+            "legs": jnp.any(under_leader(team, data, pos)),
+            "tilt": jnp.any(quat_tilt(sensors.quat) > task.crash_tilt),
+            "bounds": jnp.any(out),
+            "collision": collided(team, pos)}

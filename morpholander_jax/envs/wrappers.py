@@ -11,9 +11,8 @@ evaluation uses odd ones (`heldout_terrain_ids`), so no evaluated terrain was ev
 `wrap_for_training` is brax's `envs.training.wrap` with one change: a finished episode restarts
 from a fresh `reset` (new start positions, leader pose, noise), drawn into a pool that the
 trainer refreshes once per unroll (`FreshResetWrapper.refresh`), where brax's AutoResetWrapper replays each
-world's first state forever. Given `reward_weights`, the reward is recombined from
-the env's reward basis with those (possibly traced) weights (`Reweighted`), below the episode
-counter so that episode sums use them too.
+world's first state forever. A sweep member's reward weights are the env's own
+(`LandingEnv.with_reward_weights`), so episode sums and logged terms use them too.
 """
 from __future__ import annotations
 
@@ -26,7 +25,6 @@ from brax.envs.base import State, Wrapper
 from brax.envs.wrappers.training import DomainRandomizationVmapWrapper, EpisodeWrapper, VmapWrapper
 
 from morpholander_jax.envs.landing import LandingEnv
-from morpholander_jax.envs.rewards import combine
 from morpholander_jax.envs.scenarios import rough_worlds
 
 
@@ -120,25 +118,11 @@ class FreshResetWrapper(Wrapper):
                              obs=jax.tree.map(pick, fresh["obs"], state.obs), info=info)
 
 
-class Reweighted(Wrapper):
-    """The reward under other weights: sum_k weights[k] * info['reward_basis'][k] (envs/rewards.py).
-    weights: name -> [] (one sweep member's values; traced inside a batched sweep)."""
-
-    def __init__(self, env, weights: dict):
-        super().__init__(env)
-        self._weights = weights
-
-    def step(self, state: State, action: jax.Array) -> State:
-        state = self.env.step(state, action)
-        return state.replace(reward=combine(self._weights, state.info["reward_basis"]))
-
-
 def wrap_for_training(env: LandingEnv, episode_length: int = 400, action_repeat: int = 1,
-                      randomization_fn: Callable | None = None, reward_weights: dict | None = None) -> Wrapper:
+                      randomization_fn: Callable | None = None) -> Wrapper:
     """brax's training wrap (vmap or domain randomization, episode counter) with fresh resets."""
     if randomization_fn is None:
         batched = VmapWrapper(env)
     else:
         batched = DomainRandomizationVmapWrapper(env, randomization_fn)
-    inner = batched if reward_weights is None else Reweighted(batched, reward_weights)
-    return FreshResetWrapper(EpisodeWrapper(inner, episode_length, action_repeat), batched.reset)
+    return FreshResetWrapper(EpisodeWrapper(batched, episode_length, action_repeat), batched.reset)

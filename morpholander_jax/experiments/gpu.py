@@ -3,21 +3,17 @@ curriculum (position hold, then position set and land), 2048 worlds.
 
 - `env.task.scenario=mix`: every third world is rough (`uneven`); the flat ones draw `even` or
   `relocated` at each reset, so one batch trains every scenario.
-- Reward: the paper's terms plus the precision term (peak 1 at the target, e-folding 1 cm), and
-  an early finish pays what each follower would earn at rest where it landed
-  (`finish_at_rest`), so landing precision keeps paying after the landing.
+- Reward and start curriculum: the defaults (envs/config.py, docs/training.md).
 - Sizing: 2048 worlds, 10-step unrolls, 256 x 16 minibatches (40960 env steps per training
-  step), 4 passes, lr 1e-3; 50M env steps, an evaluation and checkpoint every 5M.
+  step), 4 passes, lr 1e-3; 10M env steps, an evaluation and checkpoint every 1M.
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
 
 CONFIG = override(TrainConfig(), [
     "env.task.scenario=mix",
-    "env.reward.precision=1.0",
-    "env.reward.finish_at_rest=true",
     "curriculum.hold_fraction=0.1",
-    "ppo.num_timesteps=50000000",
+    "ppo.num_timesteps=10000000",
     "ppo.num_envs=2048",
     "ppo.batch_size=256",
     "ppo.num_minibatches=16",

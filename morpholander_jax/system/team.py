@@ -145,6 +145,8 @@ class Team:
         self._fvel = ix.follower_qvel[:, None] + f
         self._fgyro = ix.follower_qvel[:, None] + 3 + f
         self.pad_half_size = np.array(mj.geom_size[ix.pad_geom, :2])  # [2, 2] x, y half widths
+        self.base_half_size = np.array(mj.geom_size[ix.base_geom])  # [3] the leader base box
+        self.pad_half_box = np.array(mj.geom_size[ix.pad_geom])  # [2, 3] the pad boxes
         self._external = self._aero_step() if cfg.aero.enabled else None
 
     # --- terrain ---------------------------------------------------------------------------
@@ -250,8 +252,10 @@ class Team:
         return TeamState(data=data, cascade=cascade, level=lev, aero=wind)
 
     # --- step --------------------------------------------------------------------------------
-    def step(self, model: mjx.Model, state: TeamState, vel_sp: jax.Array) -> TeamState:
-        """One physics tick. vel_sp [F, 3]: world-frame velocity set-points (m/s), yaw rate 0."""
+    def step(self, model: mjx.Model, state: TeamState, vel_sp: jax.Array, armed: jax.Array | None = None) -> TeamState:
+        """One physics tick. vel_sp [F, 3]: world-frame velocity set-points (m/s), yaw rate 0.
+        armed [F] bool (default all): a follower not armed gets no rotor thrust (its motors are
+        stopped, as the firmware's stop set-point does after a landing)."""
         ix, cfg = self.index, self.cfg
         data = state.data
         s = self.sensors(data)
@@ -263,6 +267,8 @@ class Team:
         speed = jnp.maximum(jnp.max(jnp.abs(data.qvel[a:a + 6])), jnp.max(jnp.abs(data.qvel[ix.leg_qvel])))
         level = levelling_step(cfg.levelling, cfg.physics_hz, state.level, load, speed,
                                quat_tilt(self.leader_quat(data)))
+        if armed is not None:
+            thrust = jnp.where(armed[:, None], thrust, 0.0)
         ctrl = data.ctrl.at[ix.follower_act].set(thrust)
         ctrl = ctrl.at[ix.leg_act].set(leg_targets(cfg.levelling, self.legs, level.x))
         data = data.replace(ctrl=ctrl)

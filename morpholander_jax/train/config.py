@@ -34,8 +34,9 @@ class PPOConfig:
     deterministic_eval: bool = True
     policy_hidden: tuple[int, ...] = (64, 64)
     value_hidden: tuple[int, ...] = (256, 256)
-    noise_scale: float = 1.0  # multiplies the policy's action std (1: brax's, about 0.69 at the start)
-    max_devices_per_host: int = 0  # 0: every local device
+    noise_scale: float = 0.5  # multiplies the policy's action std (1: brax's, about 0.69 at the start)
+    policy_init_scale: float = 0.01  # multiplies the policy's output layer at initialisation (near 0: mean set-point 0)
+    max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):
         for name in ("num_timesteps", "num_envs", "num_eval_envs", "unroll_length", "batch_size",
@@ -48,6 +49,7 @@ class PPOConfig:
         require(self.entropy_cost >= 0, "entropy_cost", f"must be >= 0, got {self.entropy_cost}")
         require(self.max_devices_per_host >= 0, "max_devices_per_host", "must be >= 0")
         require(self.noise_scale > 0, "noise_scale", f"must be > 0, got {self.noise_scale}")
+        require(self.policy_init_scale > 0, "policy_init_scale", f"must be > 0, got {self.policy_init_scale}")
         require(all(h > 0 for h in self.policy_hidden + self.value_hidden), "policy_hidden",
                 "layer sizes must be > 0")
         require(self.batch_size * self.num_minibatches % self.num_envs == 0, "batch_size",

@@ -26,8 +26,13 @@ def init_distributed(cfg: TrainConfig) -> None:
 
 
 def local_devices_used(cfg: TrainConfig) -> int:
+    """ppo.max_devices_per_host, or with 0 the most local devices (at most all) over which, on
+    every host, the worlds and batches split evenly."""
     n = jax.local_device_count()
-    return min(n, cfg.ppo.max_devices_per_host) if cfg.ppo.max_devices_per_host else n
+    if cfg.ppo.max_devices_per_host:
+        return min(n, cfg.ppo.max_devices_per_host)
+    sizes = (cfg.ppo.num_envs, cfg.ppo.batch_size, cfg.ppo.num_eval_envs)
+    return max(d for d in range(1, n + 1) if all(v % (d * jax.process_count()) == 0 for v in sizes))
 
 
 def check_devices(cfg: TrainConfig) -> int:

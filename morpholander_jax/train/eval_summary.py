@@ -3,9 +3,11 @@
 `eval/episode_<name>` and `eval/episode_<name>_std`: mean and std over the evaluation worlds of
 each episode sum (`reward`, every `reward/<term>`, and the metrics the env sets on an episode's
 last step, whose sum is their final value); `eval/avg_episode_length`, `eval/std_episode_length`,
-`eval/epoch_eval_time`, `eval/sps`, and `eval/landing_score_cm`: the end-of-episode landing error
+`eval/epoch_eval_time`, `eval/sps`, `eval/landing_score_cm`: the end-of-episode landing error
 with an episode that crashed (or blew up) counted at the world's edge (task.bounds_xy), which
-ranks checkpoints (train/checkpoint.py `rank`).
+ranks checkpoints (train/checkpoint.py `rank`), and `eval/landed_shift_cm`: the mean horizontal
+offset from the pad's centre of the followers that landed (NaN if none), as the paper's
+landing shift.
 """
 from __future__ import annotations
 
@@ -32,6 +34,8 @@ def summarize(per_world: dict, seconds: float, env: EnvConfig) -> dict:
     out.update({"eval/avg_episode_length": float(steps.mean()), "eval/std_episode_length": float(steps.std()),
                 "eval/epoch_eval_time": seconds, "eval/sps": worlds * env.episode_steps / max(seconds, 1e-9),
                 "eval/landing_score_cm": float(landing_score_cm(per_world, env).mean())})
+    landed = float(np.sum(per_world["landed_count"]))
+    out["eval/landed_shift_cm"] = float(np.sum(per_world["landed_shift_cm_total"]) / landed) if landed else float("nan")
     return out
 
 

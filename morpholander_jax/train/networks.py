@@ -39,10 +39,13 @@ def pooled_normalizer(params, n_followers: int):
 
 
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
-                       value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0):
+                       value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0,
+                       init_scale: float = 1.0):
     """A brax `network_factory` for the shared follower policy and a privileged critic.
     noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
-    the tanh is about 0.69 x noise_scale)."""
+    the tanh is about 0.69 x noise_scale). init_scale multiplies the policy's output layer at
+    initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
+    and its std the same for every input."""
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -64,7 +67,10 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             return jnp.concatenate([loc, scale], axis=-1)  # brax's layout: all locs, then all scales
 
         def init(key):
-            return mlp.init(key, jnp.zeros((1, OBS_PER_FOLLOWER)))
+            params = mlp.init(key, jnp.zeros((1, OBS_PER_FOLLOWER)))
+            last = f"hidden_{len(policy_hidden)}"
+            out = params["params"][last]
+            return {**params, "params": {**params["params"], last: {**out, "kernel": init_scale * out["kernel"]}}}
 
         policy = networks.FeedForwardNetwork(init=init, apply=apply)
         value = networks.make_value_network(observation_size, preprocess_observations_fn=preprocess_observations_fn,

@@ -1,8 +1,10 @@
 """The run's plan: curriculum stages, each a number of evaluation intervals of equal epochs.
 
 An epoch is one call of the compiled training program (`steps_per_epoch` PPO training steps);
-an evaluation (and a checkpoint) follows every `epochs_per_eval` epochs. Splitting an interval
-into epochs changes no arithmetic; it lets the progress bar move between evaluations.
+an evaluation (and a checkpoint) follows every `epochs_per_eval` epochs. An epoch is one PPO
+training step: splitting an interval into epochs changes no arithmetic, and between two epochs
+the progress bar moves and a stop request (SIGINT, SIGTERM) takes effect, so a stop comes within
+one training step. The device waits for the host about a millisecond per epoch.
 """
 from __future__ import annotations
 
@@ -10,8 +12,6 @@ import dataclasses
 import math
 
 from morpholander_jax.train.config import TrainConfig
-
-MAX_EPOCHS_PER_EVAL = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,11 +33,6 @@ class Stage:
         return self.evals * self.steps_per_eval * cfg.ppo.env_steps_per_training_step
 
 
-def _epochs_per_eval(steps: int) -> int:
-    """The largest divisor of `steps` up to MAX_EPOCHS_PER_EVAL."""
-    return max(d for d in range(1, min(steps, MAX_EPOCHS_PER_EVAL) + 1) if steps % d == 0)
-
-
 def plan(cfg: TrainConfig) -> list[Stage]:
     """Split num_timesteps and the num_evals - 1 intervals after the initial evaluation over the
     curriculum stages (ValueError if a stage would get none)."""
@@ -52,8 +47,7 @@ def plan(cfg: TrainConfig) -> list[Stage]:
     stages = []
     for (name, f), n in zip(fractions, counts):
         per = max(1, math.ceil(p.num_timesteps * f / (n * p.env_steps_per_training_step)))
-        epochs = _epochs_per_eval(per)
-        stages.append(Stage(name, n, epochs, per // epochs))
+        stages.append(Stage(name, n, per, 1))
     return stages
 
 

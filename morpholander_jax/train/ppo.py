@@ -46,14 +46,16 @@ from jax.sharding import PartitionSpec as P
 from morpholander_jax.config import get_path
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.rewards import WEIGHTS
-from morpholander_jax.envs.wrappers import Reweighted, randomization_fn, wrap_for_training
+from morpholander_jax.envs.scenarios import CRASH_CAUSES
+from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
 from morpholander_jax.train.config import BATCHED_PPO_KEYS, TrainConfig
 from morpholander_jax.train.devices import WORLDS, mesh, replicated
 from morpholander_jax.train.networks import make_team_networks
 from morpholander_jax.train.plan import Stage, plan
 
 PPO_KEYS = BATCHED_PPO_KEYS
-EPISODE_KEYS = ("sum_reward", "length", "landing_error_cm", "success", "crash", "landed_fraction")
+EPISODE_KEYS = ("sum_reward", "length", "landing_error_cm", "success", "crash", "landed_fraction") + tuple(
+    f"crash/{c}" for c in CRASH_CAUSES)
 EXTRA_FIELDS = ("truncation", "episode_metrics", "episode_done")
 # brax ppo.train's defaults for the loss options this trainer does not expose
 NORMALIZE_ADVANTAGE = True
@@ -101,8 +103,12 @@ def structure(cfg: TrainConfig) -> TrainConfig:
     return dataclasses.replace(out, env=dataclasses.replace(out.env, reward=reward))
 
 
-def stage_env(cfg: TrainConfig, stage: Stage) -> LandingEnv:
-    return LandingEnv(dataclasses.replace(cfg.env, task=dataclasses.replace(cfg.env.task, stage=stage.name)))
+def stage_env(cfg: TrainConfig, stage: Stage, evaluation: bool = False) -> LandingEnv:
+    """The stage's env; for evaluation every episode starts as the scenario does (no air starts)."""
+    task = dataclasses.replace(cfg.env.task, stage=stage.name)
+    if evaluation:
+        task = dataclasses.replace(task, air_start_fraction=0.0)
+    return LandingEnv(dataclasses.replace(cfg.env, task=task))
 
 
 def env_steps(ts) -> int:
@@ -150,10 +156,11 @@ class Trainer:
         self.unrolls = p.batch_size * p.num_minibatches // p.num_envs  # unrolls per training step
         self.env_steps_per_training_step = p.env_steps_per_training_step
         self._envs = [stage_env(cfg, s) for s in self.stages]
+        self._eval_envs = [stage_env(cfg, s, evaluation=True) for s in self.stages]
         env0 = self._envs[0]
         normalize = running_statistics.normalize if p.normalize_observations else types.identity_observation_preprocessor
         self.network = make_team_networks(env0.n_followers, p.policy_hidden, p.value_hidden,
-                                          noise_scale=p.noise_scale)(
+                                          noise_scale=p.noise_scale, init_scale=p.policy_init_scale)(
             env0.observation_size, env0.action_size, preprocess_observations_fn=normalize)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         self._obs_specs = {k: specs.Array(v, jnp.dtype("float32")) for k, v in env0.observation_size.items()}
@@ -186,15 +193,16 @@ class Trainer:
     def _train_env(self, stage: int, hyper: Hyper):
         """The member's training worlds on this device, auto-resetting (envs/wrappers.py)."""
         rand = self._randomization(stage, jax.random.split(_keys(hyper.seed).worlds, self.cfg.ppo.num_envs))
-        return wrap_for_training(self._envs[stage], self.cfg.env.episode_steps, 1, randomization_fn=rand,
-                                 reward_weights=hyper.reward)
+        return wrap_for_training(self._envs[stage].with_reward_weights(hyper.reward), self.cfg.env.episode_steps, 1,
+                                 randomization_fn=rand)
 
     def _eval_env(self, stage: int, hyper: Hyper, world_keys: jax.Array):
         """The member's evaluation worlds on this device, with brax's episode sums and no
         auto-reset: one episode is evaluated, and a reset inside the step would only add to the
         program that XLA compiles."""
-        batched = DomainRandomizationVmapWrapper(self._envs[stage], self._randomization(stage, world_keys))
-        episodes = EpisodeWrapper(Reweighted(batched, hyper.reward), self.cfg.env.episode_steps, 1)
+        env = self._eval_envs[stage].with_reward_weights(hyper.reward)
+        batched = DomainRandomizationVmapWrapper(env, self._randomization(stage, world_keys))
+        episodes = EpisodeWrapper(batched, self.cfg.env.episode_steps, 1)
         return EvalWrapper(episodes)
 
     def _init_one(self, hyper: Hyper) -> TrainState:

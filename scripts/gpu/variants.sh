@@ -5,7 +5,8 @@
 #   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=morpholander_jax/experiments/gpu.py \
 #     END=580 EVAL_S=150 bash scripts/gpu/variants.sh
 # Training stops EVAL_S seconds before END; each variant's folder is copied to $OUT/<name>/
-# without its checkpoints (PACK=1: all of them in $OUT/results.tgz).
+# without its checkpoints (PACK=1: all of them in $OUT/results.tgz). RESUME=1 continues each
+# variant's run from its newest checkpoint (a later call on the same warm machine).
 . scripts/gpu/common.sh
 CONFIG=${CONFIG:-morpholander_jax/experiments/gpu.py}
 EVAL_S=${EVAL_S:-150}
@@ -15,7 +16,7 @@ export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $n, 3))")
 pids=()
 for v in "${variants[@]}"; do
   name=${v%%:*}; sets=${v#*:}
-  args="--config $CONFIG --out runs/variants/$name"
+  args="--config $CONFIG --out runs/variants/$name${RESUME:+ --resume}"
   for s in $sets; do args="$args --set $s"; done
   stamp "$name: train $args"
   END=$(( END - EVAL_S )) bounded "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train-$name.log" 2>&1 &
