@@ -144,8 +144,11 @@ def test_ppo_return_rises(run_a):
     assert len(rows) == 12 and summary["env_steps"] >= 28160
     first, last = rows[0]["eval/episode_reward"], rows[-1]["eval/episode_reward"]
     assert last > first + 0.2 * abs(first), (first, last)
-    near0, near1 = rows[0]["eval/episode_reward/distance"], rows[-1]["eval/episode_reward/distance"]
-    assert near1 > near0 + 0.2 * abs(near0), (near0, near1)
+    # the followers close on the hover point (approach) and end nearer to it
+    a0, a1 = rows[0]["eval/episode_reward/approach"], rows[-1]["eval/episode_reward/approach"]
+    assert a1 > a0 + 0.2 * abs(a0), (a0, a1)
+    e0, e1 = rows[0]["eval/episode_landing_error_cm"], rows[-1]["eval/episode_landing_error_cm"]
+    assert e1 < 0.8 * e0, (e0, e1)
 
 
 def test_every_program_compiles_once(run_a):
