@@ -81,13 +81,14 @@ class TaskConfig:
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
-    """Weights of the reward's terms, each named like its term (envs/rewards.py), and two radii.
+    """Weights of the reward's terms, each named like its term (envs/rewards.py), and their shapes
+    (radii, below_scale, approach_speed).
 
     The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi [e_d < 5 cm] is `distance`,
     `velocity` (alpha), `acceleration` (beta), `effort` (gamma) and `proximity` (xi), with the
-    paper's weights 1, 0.2, 0.01, 0.05 and 1. The defaults pay the approach (closing speed), precision near the
-    target and the landing itself, and charge a crash (docs/training.md says what each was measured
-    against).
+    paper's weights 1, 0.2, 0.01, 0.05 and 1. The defaults pay the approach (closing speed),
+    precision near the target and the landing (more nearer the pad's centre), and charge crowding
+    the other follower and a crash (docs/decisions.md: what each was measured against).
     """
     distance: float = 0.0  # weight of -e_d per step (the paper's 1)
     velocity: float = 0.0  # alpha, weight of -e_v (the paper's 0.2)
@@ -121,6 +122,7 @@ class RewardConfig:
 # The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed are not).
 REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
                   "separation", "landed", "centred", "crashed")
+
 
 @dataclasses.dataclass(frozen=True)
 class RandomizeConfig:

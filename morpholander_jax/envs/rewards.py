@@ -26,7 +26,7 @@ after that, and its landing pays `landed` once it has rested on the pad for land
 time limit is a truncation (brax bootstraps the value there), not a terminal state, so no term
 needs to stand in for the steps an episode does not run.
 
-`reward_terms(weights, radii, inputs)` takes the weights as a dict (`weights_of(cfg)`); inside a
+`reward_terms(weights, cfg, inputs)` takes the weights as a dict (`weights_of(cfg)`); inside a
 sweep they are traced per member, and the reward the policy learns from is the sum of the terms
 that the environment logs as `reward/<name>`.
 """
