@@ -143,15 +143,15 @@ class LandingEnv(Env):
         F = self.n_followers
         hover = self.hover_at(jnp.zeros((), jnp.int32), scenario)
         tgt = self.landing_points(ts.data, hover)
-        vel = self.team.sensors(ts.data).vel
+        sensed = self.team.sensors(ts.data)
         info = {
             "rng": k_next,
             "tick": jnp.zeros((), jnp.int32),
             "scenario": scenario,
             "prev_target": tgt,
             "prev_target_vel": jnp.zeros((F, 3)),
-            "prev_vel": vel,
-            "prev_delta": tgt - self.team.sensors(ts.data).pos,
+            "prev_vel": sensed.vel,
+            "prev_delta": tgt - sensed.pos,
             "rest_ticks": jnp.zeros((F,), jnp.int32),
             "down": jnp.zeros((F,), bool),
             "landed": jnp.zeros((F,), bool),

@@ -192,17 +192,20 @@ def collided(team: Team, pos: jax.Array) -> jax.Array:
     return jnp.any(near)
 
 
+def _local(data, geom: int, pos: jax.Array) -> jax.Array:
+    """[F, 3]: pos [F, 3] in the frame of geom `geom`."""
+    return (pos - data.geom_xpos[geom]) @ data.geom_xmat[geom]
+
+
 def _in_box(data, geom: int, half: np.ndarray, pos: jax.Array, grow: np.ndarray) -> jax.Array:
     """[F] bool: pos [F, 3] inside box geom `geom` (half sizes [3]) grown by `grow` [3]."""
-    local = (pos - data.geom_xpos[geom]) @ data.geom_xmat[geom]  # [F, 3] in the box's frame
-    return jnp.all(jnp.abs(local) < half + grow, axis=-1)
+    return jnp.all(jnp.abs(_local(data, geom, pos)) < half + grow, axis=-1)
 
 
 def under_leader(team: Team, data, pos: jax.Array) -> jax.Array:
     """[F] bool: the follower's centre is below the leader's base, within the base's footprint
     grown by the hull radius: where the legs are. pos [F, 3]."""
-    g = team.index.base_geom
-    local = (pos - data.geom_xpos[g]) @ data.geom_xmat[g]
+    local = _local(data, team.index.base_geom, pos)
     half = team.base_half_size
     inside = jnp.all(jnp.abs(local[:, :2]) < half[:2] + team.hull_radius, axis=-1)
     return inside & (local[:, 2] < -half[2])

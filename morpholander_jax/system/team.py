@@ -144,9 +144,9 @@ class Team:
         self._fquat = ix.follower_qpos[:, None] + 3 + np.arange(4)
         self._fvel = ix.follower_qvel[:, None] + f
         self._fgyro = ix.follower_qvel[:, None] + 3 + f
-        self.pad_half_size = np.array(mj.geom_size[ix.pad_geom, :2])  # [2, 2] x, y half widths
-        self.base_half_size = np.array(mj.geom_size[ix.base_geom])  # [3] the leader base box
         self.pad_half_box = np.array(mj.geom_size[ix.pad_geom])  # [2, 3] the pad boxes
+        self.pad_half_size = self.pad_half_box[:, :2]  # [2, 2] x, y half widths
+        self.base_half_size = np.array(mj.geom_size[ix.base_geom])  # [3] the leader base box
         self._external = self._aero_step() if cfg.aero.enabled else None
 
     # --- terrain ---------------------------------------------------------------------------
