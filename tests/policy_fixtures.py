@@ -37,7 +37,8 @@ def fake_run(run: pathlib.Path, seed: int = 0, env_steps: int = 12345) -> tuple[
              "privileged_state": jax.random.normal(k_obs, (256, F * 15 + 2))}
     norm = running_statistics.update(norm, batch)
     state = TrainState(optimizer_state=optax.adam(1e-3).init(params), params=params, normalizer_params=norm,
-                          env_steps=types.UInt64(hi=jnp.uint32(0), lo=jnp.uint32(env_steps)))
+                       env_steps=types.UInt64(hi=jnp.uint32(0), lo=jnp.uint32(env_steps)),
+                       learning_rate=jnp.float32(cfg.ppo.learning_rate))
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.json").write_text(to_json(cfg))
     ckpts = Checkpoints(run / "checkpoints")

@@ -12,6 +12,11 @@ from morpholander_jax.config import require
 from morpholander_jax.envs.config import REWARD_WEIGHTS, EnvConfig
 
 
+LR_SCHEDULES = ("constant", "linear", "adaptive_kl")
+# brax's bounds for its adaptive KL learning rate (ppo.train's learning_rate_schedule_min/max_lr)
+ADAPTIVE_LR_BOUNDS = (1e-5, 1e-2)
+
+
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
     """PPO's settings (brax ppo.train's names) and the network sizes."""
@@ -23,7 +28,12 @@ class PPOConfig:
     batch_size: int = 64
     num_minibatches: int = 4
     num_updates_per_batch: int = 4
-    learning_rate: float = 3e-4
+    learning_rate: float = 3e-4  # the first step's; `learning_rate_schedule` says how it changes
+    # constant | linear (to 0 at num_timesteps) | adaptive_kl (brax's ADAPTIVE_KL: after every
+    # minibatch, /1.5 when the policy's KL from the data's exceeds 2 desired_kl, x1.5 below half,
+    # within [1e-5, 1e-2])
+    learning_rate_schedule: str = "constant"
+    desired_kl: float = 0.01
     entropy_cost: float = 1e-3
     discounting: float = 0.97
     gae_lambda: float = 0.95
@@ -44,6 +54,9 @@ class PPOConfig:
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
         require(self.num_evals >= 2, "num_evals", f"must be >= 2 (initial and final), got {self.num_evals}")
         require(self.learning_rate > 0, "learning_rate", f"must be > 0, got {self.learning_rate}")
+        require(self.learning_rate_schedule in LR_SCHEDULES, "learning_rate_schedule",
+                f"must be one of {', '.join(LR_SCHEDULES)}, got {self.learning_rate_schedule!r}")
+        require(self.desired_kl > 0, "desired_kl", f"must be > 0, got {self.desired_kl}")
         require(0 < self.discounting <= 1, "discounting", f"must be in (0, 1], got {self.discounting}")
         require(0 <= self.gae_lambda <= 1, "gae_lambda", f"must be in [0, 1], got {self.gae_lambda}")
         require(self.entropy_cost >= 0, "entropy_cost", f"must be >= 0, got {self.entropy_cost}")
@@ -108,7 +121,7 @@ class TrainConfig:
 
 
 # Keys a sweep trains batched (train/ppo.py `Hyper`): numbers that enter the traced program only.
-BATCHED_PPO_KEYS = ("learning_rate", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
+BATCHED_PPO_KEYS = ("learning_rate", "desired_kl", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
                     "reward_scaling", "max_grad_norm")
 BATCHED_KEYS = (("seed",) + tuple(f"ppo.{k}" for k in BATCHED_PPO_KEYS)
                 + tuple(f"env.reward.{w}" for w in REWARD_WEIGHTS))

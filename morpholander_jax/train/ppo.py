@@ -48,7 +48,7 @@ from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.rewards import WEIGHTS
 from morpholander_jax.envs.scenarios import CRASH_CAUSES
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
-from morpholander_jax.train.config import BATCHED_PPO_KEYS, TrainConfig
+from morpholander_jax.train.config import ADAPTIVE_LR_BOUNDS, BATCHED_PPO_KEYS, TrainConfig
 from morpholander_jax.train.devices import WORLDS, mesh, replicated
 from morpholander_jax.train.networks import make_team_networks
 from morpholander_jax.train.plan import Stage, plan
@@ -77,6 +77,7 @@ class TrainState:
     params: ppo_losses.PPONetworkParams
     normalizer_params: running_statistics.RunningStatisticsState
     env_steps: types.UInt64
+    learning_rate: jax.Array  # [] the next update's (ppo.learning_rate_schedule)
 
 
 @struct.dataclass
@@ -133,6 +134,20 @@ def _keys(seed) -> _Keys:
 def _optimizer(max_grad_norm) -> optax.GradientTransformation:
     """brax's clip-then-adam; the learning rate scales the update in `_epoch_one` (it is traced)."""
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.scale_by_adam())
+
+
+def adaptive_kl(lr: jax.Array, kl: jax.Array, desired_kl: jax.Array) -> jax.Array:
+    """brax's ADAPTIVE_KL rule (rsl_rl's): the learning rate / 1.5 when the mean KL of the
+    updated policy from the data's exceeds 2 x desired_kl, x 1.5 when it is below half of it."""
+    lo, hi = ADAPTIVE_LR_BOUNDS
+    lr = jnp.where(kl > 2.0 * desired_kl, jnp.maximum(lo, lr / 1.5), lr)
+    return jnp.where((kl < desired_kl / 2.0) & (kl > 0.0), jnp.minimum(hi, lr * 1.5), lr)
+
+
+def linear_decay(lr0: jax.Array, env_steps: types.UInt64, num_timesteps: int) -> jax.Array:
+    """lr0 falling linearly to 0 at num_timesteps env steps."""
+    done = (env_steps.hi.astype(jnp.float32) * 2.0 ** 32 + env_steps.lo.astype(jnp.float32)) / num_timesteps
+    return lr0 * jnp.clip(1.0 - done, 0.0, 1.0)
 
 
 def _episode_sums(data: types.Transition) -> dict:
@@ -211,7 +226,8 @@ class Trainer:
                                              value=self.network.value_network.init(k.value))
         return TrainState(optimizer_state=_optimizer(hyper.ppo["max_grad_norm"]).init(params), params=params,
                           normalizer_params=running_statistics.init_state(self._obs_specs, std_eps=jnp.float32(0.0)),
-                          env_steps=types.UInt64(hi=jnp.zeros((), jnp.uint32), lo=jnp.zeros((), jnp.uint32)))
+                          env_steps=types.UInt64(hi=jnp.zeros((), jnp.uint32), lo=jnp.zeros((), jnp.uint32)),
+                          learning_rate=hyper.ppo["learning_rate"])
 
     def _start_one(self, stage: int, ts: TrainState, hyper: Hyper) -> Carry:
         k = _keys(hyper.seed)
@@ -232,22 +248,25 @@ class Trainer:
         grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
         def minibatch(c, data, normalizer):
-            opt_state, params, key = c
+            opt_state, params, lr, key = c
             key, key_loss = jax.random.split(key)
             (_, metrics), grads = grad_fn(params, normalizer, data, key_loss)
             grads = jax.lax.pmean(grads, WORLDS)  # data-parallel: every device applies the same update
+            if p.learning_rate_schedule == "adaptive_kl":  # as brax: this minibatch's KL sets its step
+                lr = adaptive_kl(lr, jax.lax.pmean(metrics["kl_mean"], WORLDS), h["desired_kl"])
+            metrics["learning_rate"] = lr
             updates, opt_state = optimizer.update(grads, opt_state)
-            params = optax.apply_updates(params, jax.tree.map(lambda u: -h["learning_rate"] * u, updates))
-            return (opt_state, params, key), metrics
+            params = optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates))
+            return (opt_state, params, lr, key), metrics
 
         def sgd(c, _, data, normalizer):
-            opt_state, params, key = c
+            opt_state, params, lr, key = c
             key, key_perm, key_grad = jax.random.split(key, 3)
             shuffled = jax.tree.map(lambda x: jax.random.permutation(key_perm, x).reshape(
                 (p.num_minibatches, -1) + x.shape[1:]), data)
-            (opt_state, params, _), metrics = jax.lax.scan(
-                functools.partial(minibatch, normalizer=normalizer), (opt_state, params, key_grad), shuffled)
-            return (opt_state, params, key), metrics
+            (opt_state, params, lr, _), metrics = jax.lax.scan(
+                functools.partial(minibatch, normalizer=normalizer), (opt_state, params, lr, key_grad), shuffled)
+            return (opt_state, params, lr, key), metrics
 
         def training_step(c: Carry, _):
             ts = c.train
@@ -267,11 +286,14 @@ class Trainer:
             data = jax.tree.map(lambda x: jnp.swapaxes(x, 1, 2), data)
             data = jax.tree.map(lambda x: jnp.reshape(x, (-1,) + x.shape[2:]), data)
             normalizer = running_statistics.update(ts.normalizer_params, data.observation, pmap_axis_name=WORLDS)
-            (opt_state, params, _), metrics = jax.lax.scan(
+            lr = ts.learning_rate
+            if p.learning_rate_schedule == "linear":
+                lr = linear_decay(h["learning_rate"], ts.env_steps, p.num_timesteps)
+            (opt_state, params, lr, _), metrics = jax.lax.scan(
                 functools.partial(sgd, data=data, normalizer=normalizer),
-                (ts.optimizer_state, ts.params, key_sgd), None, length=p.num_updates_per_batch)
+                (ts.optimizer_state, ts.params, lr, key_sgd), None, length=p.num_updates_per_batch)
             ts = TrainState(optimizer_state=opt_state, params=params, normalizer_params=normalizer,
-                            env_steps=ts.env_steps + self.env_steps_per_training_step)
+                            env_steps=ts.env_steps + self.env_steps_per_training_step, learning_rate=lr)
             metrics = jax.tree.map(jnp.mean, metrics)
             metrics.update(_episode_sums(data))
             return Carry(train=ts, env=state, key=key), metrics
