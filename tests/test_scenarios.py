@@ -85,3 +85,19 @@ def test_air_starts_hover_near_the_pads_and_never_in_relocated():
     assert np.all(dist[hover] < cfg.task.hold_radius + 1e-6) and np.all(dist[~hover] > 1.0)  # else on the ground
     hover, _ = jax.jit(jax.vmap(draw, in_axes=(0, None)))(keys, RELOCATED)
     assert not np.any(np.asarray(hover))
+
+
+def test_touchdown_radius_narrows_the_landing_rule():
+    """task.touchdown_radius: resting counts (motors off, landed) only that near the pad's centre;
+    0 or more than the pad's half width is the whole pad."""
+    from morpholander_jax.envs import LandingEnv
+    from morpholander_jax.envs.scenarios import resting
+    whole = LandingEnv(EnvConfig())
+    assert whole.touchdown_radius == whole.pad_half and 0.08 < whole.pad_half < 0.1
+    assert LandingEnv(EnvConfig(task=TaskConfig(touchdown_radius=1.0))).touchdown_radius == whole.pad_half
+    inner = LandingEnv(EnvConfig(task=TaskConfig(touchdown_radius=0.03)))
+    horiz = np.array([0.02, 0.04, 0.085])
+    rule = lambda env: resting(horiz, np.zeros(3), np.zeros(3), np.zeros(3), env.touchdown_radius,  # noqa: E731
+                               env.cfg.task.land_height, env.cfg.task.land_speed)
+    np.testing.assert_array_equal(rule(inner), [True, False, False])
+    np.testing.assert_array_equal(rule(whole), [True, True, True])

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from brax.training import types
 from brax.training.acme import running_statistics
 
 from morpholander_jax.config import ConfigError, from_dict, override, to_dict, validate
@@ -18,6 +19,7 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.eval_summary import landing_score_cm, summarize
 from morpholander_jax.train.networks import make_team_networks, pooled_normalizer
 from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
+from morpholander_jax.train.ppo import adaptive_kl, linear_decay
 
 
 def _networks(F=2):
@@ -105,6 +107,21 @@ def _save(ck, step, stage, landed, score):
                           {"landed_fraction": landed, "landing_score_cm": score}})
 
 
+def test_learning_rate_schedules_by_hand():
+    # adaptive KL (desired 0.01): KL 0.03 > 0.02 divides by 1.5, 0.004 < 0.005 multiplies, 0.01 keeps,
+    # KL 0 (no update yet) keeps; the bounds [1e-5, 1e-2] hold
+    lr = jnp.float32(1e-3)
+    got = [float(adaptive_kl(lr, jnp.float32(kl), jnp.float32(0.01))) for kl in (0.03, 0.004, 0.01, 0.0)]
+    np.testing.assert_allclose(got, [1e-3 / 1.5, 1.5e-3, 1e-3, 1e-3], rtol=1e-6)
+    assert float(adaptive_kl(jnp.float32(9e-3), jnp.float32(1e-4), jnp.float32(0.01))) == pytest.approx(1e-2)
+    assert float(adaptive_kl(jnp.float32(1.2e-5), jnp.float32(1.0), jnp.float32(0.01))) == pytest.approx(1e-5)
+    # linear: 3/4 of the run done leaves a quarter; past the end, 0; beyond 2^32 env steps as well
+    steps = lambda n: types.UInt64(hi=jnp.uint32(n >> 32), lo=jnp.uint32(n & 0xFFFFFFFF))  # noqa: E731
+    assert float(linear_decay(jnp.float32(1e-3), steps(750), 1000)) == pytest.approx(2.5e-4)
+    assert float(linear_decay(jnp.float32(1e-3), steps(2000), 1000)) == 0.0
+    assert float(linear_decay(jnp.float32(1e-3), steps(3 << 31), 1 << 33)) == pytest.approx(2.5e-4)
+
+
 def test_checkpoints_keep_the_latest_and_the_best(tmp_path):
     """The best is kept past `keep`; it ranks by stage, then landed, then the landing score."""
     ck = Checkpoints(tmp_path / "c", keep=2)
@@ -168,6 +185,7 @@ def test_config_json_round_trip():
     ("ppo.num_envs=48", "ppo.batch_size: batch_size \\* num_minibatches = 256 must be a multiple of num_envs = 48"),
     ("env.task.scenario=moon", "env.task.scenario: must be one of"),
     ("env.task.policy_hz=7", "env.task.policy_hz: must divide"),
+    ("ppo.learning_rate_schedule=cosine", "ppo.learning_rate_schedule: must be one of constant, linear, adaptive_kl"),
 ])
 def test_bad_config_is_rejected(item, message):
     with pytest.raises(ConfigError, match=message):

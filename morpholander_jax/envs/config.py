@@ -53,6 +53,9 @@ class TaskConfig:
     descend_after: float = 0.5  # s after the leader halts before the target drops to the pad
     land_height: float = 0.01  # m, |dz| to the resting point that counts as down
     land_speed: float = 0.05  # m/s, resting
+    # m from the pad's centre within which resting stops the motors (touchdown) and counts toward
+    # landed; 0: the pad's half width. Smaller: a follower resting off-centre keeps flying.
+    touchdown_radius: float = 0.0
     land_hold_s: float = 0.5  # s resting on the pad that ends a follower's landing
     crash_tilt: float = 1.2  # rad
     crash_speed: float = 1.0  # m/s at a contact with the terrain
@@ -68,7 +71,7 @@ class TaskConfig:
         require(self.action_max > 0, "action_max", f"must be > 0, got {self.action_max}")
         for name in ("start_distance", "start_separation", "start_jitter", "leader_jitter", "hover_height",
                      "hold_radius", "relocate_distance", "relocate_at", "relocate_s", "relocate_lift",
-                     "descend_after", "leader_yaw_range"):
+                     "descend_after", "leader_yaw_range", "touchdown_radius"):
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         for name in ("land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
                      "bounds_xy", "bounds_z"):

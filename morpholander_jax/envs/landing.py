@@ -13,8 +13,9 @@ action [F * 3] in [-1, 1] (scaled by task.action_max), reward and done [].
 Episode ends: every follower landed or a crash (terminal), or the time limit, which brax's
 EpisodeWrapper marks as a truncation (the env itself never ends an episode on time, so the value
 there is bootstrapped). A follower's motors stop at its touchdown, the first step it rests on
-its pad (the landing rule of envs/scenarios.py), for the rest of the episode, as a Crazyflie
-lands: it has landed once it has rested there for land_hold_s.
+its pad within task.touchdown_radius of the centre (the landing rule of envs/scenarios.py), for
+the rest of the episode, as a Crazyflie lands: it has landed once it has rested there for
+land_hold_s.
 
 The model is `self.sys`; brax's domain-randomization wrapper swaps it for each world's model
 (terrain, masses, motor lag) while tracing, so reset and step read it there and nowhere else.
@@ -64,6 +65,9 @@ class LandingEnv(Env):
         self.policy_dt = 1.0 / cfg.task.policy_hz
         self.rest_z = self.team.hull_half_height
         self.pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
+        # the touchdown rule's radius (task.touchdown_radius; the pad's half width when 0 or larger)
+        r = cfg.task.touchdown_radius
+        self.touchdown_radius = self.pad_half if r <= 0 else min(r, self.pad_half)
         self.hover_at = scenarios.hover_schedule(cfg)  # (tick, scenario) -> 1.0 while the target is the hover point
         self._drive = scenarios.glide_drive(cfg, self.team)
         self.reward_weights = weights_of(cfg.reward)
@@ -212,7 +216,7 @@ class LandingEnv(Env):
         # after resting there for land_hold_s.
         horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
         resting = scenarios.resting(horiz, s.pos[:, 2] - tp[:, 2], jnp.linalg.norm(s.vel, axis=-1), hover,
-                                    self.pad_half, task.land_height, task.land_speed)
+                                    self.touchdown_radius, task.land_height, task.land_speed)
         rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
         hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)
         down = info["down"] | resting

@@ -146,7 +146,7 @@ def adaptive_kl(lr: jax.Array, kl: jax.Array, desired_kl: jax.Array) -> jax.Arra
 
 def linear_decay(lr0: jax.Array, env_steps: types.UInt64, num_timesteps: int) -> jax.Array:
     """lr0 falling linearly to 0 at num_timesteps env steps."""
-    done = (env_steps.hi.astype(jnp.float32) * 2.0 ** 32 + env_steps.lo.astype(jnp.float32)) / num_timesteps
+    done = (env_steps.hi.astype(jnp.float32) * 2.0 ** 32 + env_steps.lo.astype(jnp.float32)) / float(num_timesteps)
     return lr0 * jnp.clip(1.0 - done, 0.0, 1.0)
 
 
