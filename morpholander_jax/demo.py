@@ -18,8 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from morpholander_jax.system import SystemConfig, Team
-from morpholander_jax.system.team import quat_tilt
+from morpholander_jax.system import SystemConfig, Team, quat_tilt
 
 DEMO_SEED = 1  # terrain key of the default terrain (see above)
 APPROACH = 0.35  # m above the pad

@@ -10,8 +10,7 @@ import pytest
 from mujoco import mjx
 
 from morpholander_jax.sim import terrain
-from morpholander_jax.system import SystemConfig, Team
-from morpholander_jax.system.team import quat_tilt
+from morpholander_jax.system import SystemConfig, Team, quat_tilt
 
 CHUNK = 250  # 0.5 s at 500 Hz
 pytestmark = pytest.mark.timeout(900)

@@ -37,8 +37,7 @@ from morpholander_jax.envs import scenarios
 from morpholander_jax.envs.config import SCENARIOS, EnvConfig
 from morpholander_jax.envs.rewards import TERMS, RewardInputs, reward_terms, weights_of
 from morpholander_jax.sim import terrain
-from morpholander_jax.system import Team
-from morpholander_jax.system.team import TeamState, quat_tilt
+from morpholander_jax.system import Team, TeamState, quat_tilt
 
 OBS_LAYOUT = ("dx", "dy", "dz", "dvx", "dvy", "dvz", "dax", "day", "daz")
 ACTION_LAYOUT = ("vx", "vy", "vz")

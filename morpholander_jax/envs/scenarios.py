@@ -16,8 +16,7 @@ from flax import struct
 
 from morpholander_jax.envs.config import MIX, SCENARIOS, EnvConfig
 from morpholander_jax.sim import terrain
-from morpholander_jax.system import Team
-from morpholander_jax.system.team import TeamState, quat_tilt
+from morpholander_jax.system import Team, TeamState, quat_tilt
 
 
 SCENARIO_ID = {name: i for i, name in enumerate(SCENARIOS)}

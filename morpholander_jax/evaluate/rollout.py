@@ -21,7 +21,7 @@ from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn
 from morpholander_jax.evaluate.trajectories import Trajectories
 from morpholander_jax.leader.levelling import foot_lift
 from morpholander_jax.policy_numpy import NumpyPolicy
-from morpholander_jax.system.team import quat_tilt
+from morpholander_jax.system import quat_tilt
 
 
 def policy_params(policy: NumpyPolicy) -> dict:

@@ -2,6 +2,8 @@
 
 Layer order: sim <- control, leader <- system <- envs <- train/evaluate/export/sweep <- cli.
 """
-from morpholander_jax.system.team import SystemConfig, Team, TeamState
+from morpholander_jax.system.config import SystemConfig
+from morpholander_jax.system.sensors import FollowerSensors, quat_tilt
+from morpholander_jax.system.team import Team, TeamState
 
-__all__ = ["SystemConfig", "Team", "TeamState"]
+__all__ = ["SystemConfig", "Team", "TeamState", "FollowerSensors", "quat_tilt"]
