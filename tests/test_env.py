@@ -11,7 +11,8 @@ import pytest
 from morpholander_jax.envs import EnvConfig, LandingEnv, RewardConfig, TaskConfig
 from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN
 from morpholander_jax.envs.rewards import RewardInputs, approach_distance, raw_terms, reward_terms, weights_of
-from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
+from morpholander_jax.envs.randomization import randomization_fn
+from morpholander_jax.envs.wrappers import wrap_for_training
 
 W = 4
 MIX_W = 9

@@ -9,7 +9,7 @@ import pytest
 from morpholander_jax.cli import main
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.config import EnvConfig, TaskConfig
-from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn, training_terrain_id
+from morpholander_jax.envs.randomization import heldout_terrain_ids, randomization_fn, training_terrain_id
 from morpholander_jax.evaluate import video
 from morpholander_jax.evaluate.metrics import experiment_metrics, touchdowns
 from morpholander_jax.evaluate.plots import axis_limit, levelling_trial

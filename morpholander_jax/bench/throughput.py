@@ -22,7 +22,8 @@ import numpy as np
 from morpholander_jax.config import override
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.config import EnvConfig
-from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
+from morpholander_jax.envs.randomization import randomization_fn
+from morpholander_jax.envs.wrappers import wrap_for_training
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.interval import means, run_interval
 from morpholander_jax.train.ppo import Trainer, hyper_of

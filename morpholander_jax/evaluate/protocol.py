@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from morpholander_jax.config import from_dict, override, require, validate
 from morpholander_jax.envs.config import EnvConfig
-from morpholander_jax.envs.wrappers import terrain_of
+from morpholander_jax.envs.randomization import terrain_of
 from morpholander_jax.evaluate import plots, report, video
 from morpholander_jax.evaluate.metrics import experiment_metrics
 from morpholander_jax.evaluate.rollout import run_trials

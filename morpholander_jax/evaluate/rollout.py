@@ -17,7 +17,7 @@ from brax.envs.wrappers.training import DomainRandomizationVmapWrapper
 
 from morpholander_jax.envs.config import EnvConfig, RewardConfig
 from morpholander_jax.envs.landing import LandingEnv
-from morpholander_jax.envs.wrappers import heldout_terrain_ids, randomization_fn
+from morpholander_jax.envs.randomization import heldout_terrain_ids, randomization_fn
 from morpholander_jax.evaluate.trajectories import Trajectories
 from morpholander_jax.leader.levelling import foot_lift
 from morpholander_jax.policy_numpy import NumpyPolicy

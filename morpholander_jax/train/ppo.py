@@ -47,7 +47,8 @@ from morpholander_jax.config import get_path
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.rewards import WEIGHTS
 from morpholander_jax.envs.scenarios import CRASH_CAUSES
-from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
+from morpholander_jax.envs.randomization import randomization_fn
+from morpholander_jax.envs.wrappers import wrap_for_training
 from morpholander_jax.train.config import ADAPTIVE_LR_BOUNDS, BATCHED_PPO_KEYS, TrainConfig
 from morpholander_jax.train.devices import WORLDS, mesh, replicated
 from morpholander_jax.train.networks import make_team_networks
