@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import importlib
 import io
 import json
@@ -281,6 +280,37 @@ def _sweep(args) -> int:
     return 0
 
 
+def _system_config(args):
+    """The SystemConfig of `bench` and `demo`: the defaults with `--set`, validated."""
+    from morpholander_jax.system import SystemConfig  # heavy imports after argument checks
+    cfg = override(SystemConfig(), args.set)
+    validate(cfg)
+    return cfg
+
+
+def _bench(args) -> int:
+    try:
+        cfg = _system_config(args)
+    except (ConfigError, ValueError) as exc:
+        return _fail("bench", exc)
+    from morpholander_jax.bench.run import bench
+    bench(cfg, args.worlds, args.steps, args.out, with_profile=args.profile, with_env=args.env,
+          with_train=args.train, train_steps=args.train_steps)
+    return 0
+
+
+def _demo(args) -> int:
+    try:
+        cfg = _system_config(args)
+    except (ConfigError, ValueError) as exc:
+        return _fail("demo", exc)
+    from morpholander_jax.demo import DEMO_SEED, run_demo
+    summary = run_demo(args.out, args.seconds, DEMO_SEED if args.seed is None else args.seed, cfg)
+    (args.out / "config.json").write_text(to_json(cfg))
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 # mujoco-mjx's import prints these on stdout where its optional Warp backend is not installed;
 # this project runs MJX's JAX implementation, so they are noise to every command.
 WARP_NOTICES = ("Failed to import warp:", "Failed to import mujoco_warp:")
@@ -302,47 +332,5 @@ def import_quietly(module: str, notices: tuple[str, ...] = WARP_NOTICES) -> None
 def main(argv: list[str] | None = None) -> int:
     import_quietly("mujoco.mjx.warp")  # before anything imports mujoco.mjx, which imports it
     args = build_parser().parse_args(argv)
-    if args.command == "train":
-        return _train(args)
-    if args.command == "eval":
-        return _eval(args)
-    if args.command == "export":
-        return _export(args)
-    if args.command == "sweep":
-        return _sweep(args)
-    from morpholander_jax.system import SystemConfig  # heavy imports after argument checks
-
-    try:
-        cfg = override(SystemConfig(), args.set)
-        validate(cfg)
-    except (ConfigError, ValueError) as exc:
-        print(f"morpholander_jax {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    if args.command == "bench":
-        from morpholander_jax.bench.physics import format_report, run_bench
-        report = run_bench(args.worlds, args.steps, cfg, args.out)
-        print(format_report(report))
-        if args.profile:
-            from morpholander_jax.bench.profile import format_profile, profile
-            from morpholander_jax.system import Team
-            team = Team(cfg)
-            rows = [r for w in args.worlds for r in profile(team, w, args.steps)]
-            print(format_profile(rows))
-            report["profile"] = [dataclasses.asdict(r) for r in rows]
-        if args.env or args.train:
-            from morpholander_jax.experiments import SHIPPED, load_experiment
-            from morpholander_jax.bench.throughput import format_perf, run_perf
-            base = load_experiment(SHIPPED / "gpu.py")
-            base = dataclasses.replace(base, env=dataclasses.replace(base.env, system=cfg))
-            perf = run_perf(args.worlds, base, args.steps // 10 or 1, args.train_steps, args.env, args.train)
-            print(format_perf(perf))
-            report["perf"] = perf
-        if args.profile or args.env or args.train:
-            (args.out / "bench.json").write_text(json.dumps(report, indent=2))
-        print(f"wrote {args.out / 'bench.json'}")
-    elif args.command == "demo":
-        from morpholander_jax.demo import DEMO_SEED, run_demo
-        summary = run_demo(args.out, args.seconds, DEMO_SEED if args.seed is None else args.seed, cfg)
-        (args.out / "config.json").write_text(to_json(cfg))
-        print(json.dumps(summary, indent=2))
-    return 0
+    commands = {"train": _train, "eval": _eval, "export": _export, "sweep": _sweep, "bench": _bench, "demo": _demo}
+    return commands[args.command](args)
