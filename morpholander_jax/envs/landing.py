@@ -21,6 +21,11 @@ The model is `self.sys`; brax's domain-randomization wrapper swaps it for each w
 The reward weights are `self.reward_weights` (the config's); `with_reward_weights` gives the same
 env under other, possibly traced, weights (a sweep member's), so the reward and the logged
 `reward/<term>` always come from one set of weights.
+Likewise the start curriculum (the stage, air starts, start
+distance, hold radius: envs/scenarios.py CURRICULUM) is `self.curriculum`, and
+`with_curriculum` gives the env under other, possibly traced, values (a member's at its current
+env step): a reset draws its start with them and keeps the episode's stage in `info['hold']`, so
+an episode keeps its stage to its end.
 """
 from __future__ import annotations
 
@@ -64,14 +69,21 @@ class LandingEnv(Env):
         self.policy_dt = 1.0 / cfg.task.policy_hz
         self.rest_z = self.team.hull_half_height
         self.pad_half = float(self.team.mj_model.geom_size[ix.pad_geom[0], 0])
-        self.hover_at = scenarios.hover_schedule(cfg)  # (tick, scenario) -> 1.0 while the target is the hover point
+        self.hover_at = scenarios.hover_schedule(cfg)  # (tick, scenario, hold) -> 1.0 while the target is the hover point
         self._drive = scenarios.glide_drive(cfg, self.team)
         self.reward_weights = weights_of(cfg.reward)
+        self.curriculum = scenarios.curriculum_of(cfg.task)
 
     def with_reward_weights(self, weights: dict) -> "LandingEnv":
         """This env with other reward weights (name -> [] number, may be traced)."""
         env = copy.copy(self)
         env.reward_weights = dict(weights)
+        return env
+
+    def with_curriculum(self, values: dict) -> "LandingEnv":
+        """This env with another start curriculum (scenarios.CURRICULUM -> [] number, may be traced)."""
+        env = copy.copy(self)
+        env.curriculum = dict(values)
         return env
 
     # --- brax Env interface ----------------------------------------------------------------
@@ -136,18 +148,21 @@ class LandingEnv(Env):
         heights = self.team.heights_of(model)
         k_start, k_obs, k_next, k_scenario = jax.random.split(rng, 4)
         scenario = scenarios.draw_scenario(self.cfg, heights, k_scenario)
-        start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights, scenario)
+        now = self.curriculum
+        start = scenarios.sample_start(self.cfg, self.team, self.assigned_pad, k_start, heights, scenario, now)
         ts = self.team.init(model, heights, start.follower_pos, start.leader_xy, start.leader_yaw,
                             follower_yaw=start.follower_yaw, hover=start.hover,
                             key=jax.random.fold_in(rng, 7))  # the episode's wind (system.aero)
         F = self.n_followers
-        hover = self.hover_at(jnp.zeros((), jnp.int32), scenario)
+        hold = jnp.asarray(now["hold"], jnp.float32)  # the episode's stage (1.0: hold), kept to its end
+        hover = self.hover_at(jnp.zeros((), jnp.int32), scenario, hold)
         tgt = self.landing_points(ts.data, hover)
         sensed = self.team.sensors(ts.data)
         info = {
             "rng": k_next,
             "tick": jnp.zeros((), jnp.int32),
             "scenario": scenario,
+            "hold": hold,
             "prev_target": tgt,
             "prev_target_vel": jnp.zeros((F, 3)),
             "prev_vel": sensed.vel,
@@ -205,7 +220,7 @@ class LandingEnv(Env):
         ts = jax.tree.map(lambda new, old: jnp.where(ok, new, old), ts, state.pipeline_state)
 
         key, k_obs = jax.random.split(info["rng"])
-        hover = self.hover_at(tick, scenario)
+        hover = self.hover_at(tick, scenario, info["hold"])
         delta, true_delta, (tp, tv), s = self._observe(ts.data, info, hover, k_obs)
 
         # Landing: the motors stop at the first step resting on the assigned pad (touchdown); landed

@@ -4,6 +4,10 @@ schedule, the leader's glide (relocated scenario), the landing rule and crash de
 An episode's scenario is an int in the state (`SCENARIO_ID`): a constant for a fixed
 `task.scenario`, drawn at reset for `mix`. Each factory branches on the config once, at
 construction; the returned functions are pure and jittable.
+
+The start curriculum (`CURRICULUM`: the stage and the start geometry a training curriculum
+changes) enters `sample_start` and `hover_schedule` as numbers that may be traced, so one
+program serves every stage and every curriculum value; `curriculum_of(task)` gives the config's.
 """
 from __future__ import annotations
 
@@ -22,6 +26,16 @@ from morpholander_jax.system.team import TeamState, quat_tilt
 
 SCENARIO_ID = {name: i for i, name in enumerate(SCENARIOS)}
 EVEN, UNEVEN, RELOCATED = (SCENARIO_ID[n] for n in ("even", "uneven", "relocated"))
+
+
+# name -> [] float: hold (1.0 while the episode is curriculum stage 1, `hold`), and the task values of that name
+CURRICULUM = ("hold", "air_start_fraction", "start_distance", "hold_radius")
+
+
+def curriculum_of(task) -> dict[str, float]:
+    """The config's start curriculum (TaskConfig): CURRICULUM -> number."""
+    return {"hold": float(task.stage == "hold"), "air_start_fraction": task.air_start_fraction,
+            "start_distance": task.start_distance, "hold_radius": task.hold_radius}
 
 
 def rough_worlds(cfg: EnvConfig, n_worlds: int) -> np.ndarray:
@@ -97,33 +111,35 @@ def pads_at(team: Team, pose: jax.Array) -> jax.Array:
 
 
 def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.Array,
-                 heights: jax.Array, scenario: jax.Array) -> Start:
+                 heights: jax.Array, scenario: jax.Array, now: dict | None = None) -> Start:
+    """An episode's start; `now` (CURRICULUM -> [], may be traced; default the config's) sets the
+    stage and the start geometry. Both kinds of start are drawn from the same keys and one is
+    kept, so a start does not depend on whether the stage is known when tracing."""
     task = cfg.task
+    now = curriculum_of(task) if now is None else now
+    hold = jnp.asarray(now["hold"]) > 0.5
     F = len(assigned_pad)
     k_leader, k_yaw, k_fol, k_fyaw, k_goal, k_air = jax.random.split(key, 6)
     # The leader and the followers' start line sit either side of the terrain centre, so that both
     # have start_distance / 2 of margin to the terrain edge.
-    leader_xy = jnp.array([-0.5 * task.start_distance, 0.0]) + _disc(k_leader, task.leader_jitter)
+    half = 0.5 * jnp.asarray(now["start_distance"], jnp.float32)
+    leader_xy = jnp.stack([-half, 0.0]) + _disc(k_leader, task.leader_jitter)
     leader_yaw = jax.random.uniform(k_yaw, (), minval=-task.leader_yaw_range, maxval=task.leader_yaw_range)
     pose = jnp.concatenate([leader_xy, team.standing_height(heights, leader_xy, leader_yaw)[None], leader_yaw[None]])
     landing = pads_at(team, pose)[assigned_pad] + jnp.array([0.0, 0.0, team.hull_half_height])  # [F, 3]
     follower_yaw = jax.random.uniform(k_fyaw, (F,), minval=-math.pi / 6, maxval=math.pi / 6)
 
-    in_air = landing + jnp.array([0.0, 0.0, task.hover_height]) + _ball(k_fol, task.hold_radius, (F,))
-    if task.stage == "hold":
-        follower_pos = in_air
-        hover = jnp.array(True)
-    else:
-        side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
-        nominal = np.stack([np.full(F, 0.5 * task.start_distance), side, np.zeros(F)], axis=-1)
-        jitter = jnp.concatenate([_disc(k_fol, task.start_jitter, (F,)), jnp.zeros((F, 1))], axis=-1)
-        on_ground = jnp.asarray(nominal) + jitter
-        on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
-        follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
-        hover = jnp.array(False)
-        if task.air_start_fraction > 0:  # static: a start hovering near the pads instead of on the ground
-            hover = jax.random.bernoulli(k_air, task.air_start_fraction) & (scenario != RELOCATED)
-            follower_pos = jnp.where(hover, in_air, follower_pos)
+    in_air = landing + jnp.array([0.0, 0.0, task.hover_height]) + _ball(k_fol, now["hold_radius"], (F,))
+    side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
+    nominal = jnp.stack([jnp.full(F, half), jnp.asarray(side, jnp.float32), jnp.zeros(F)], axis=-1)
+    jitter = jnp.concatenate([_disc(k_fol, task.start_jitter, (F,)), jnp.zeros((F, 1))], axis=-1)
+    on_ground = nominal + jitter
+    on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
+    follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
+    # land stage: a share of even / uneven episodes starts hovering near the pads instead of on the ground
+    air = jax.random.bernoulli(k_air, now["air_start_fraction"]) & (scenario != RELOCATED)
+    hover = hold | air
+    follower_pos = jnp.where(hover, in_air, follower_pos)
 
     angle = jax.random.uniform(k_goal, (), minval=-math.pi, maxval=math.pi)
     goal_xy = leader_xy + task.relocate_distance * jnp.array([jnp.cos(angle), jnp.sin(angle)])
@@ -133,15 +149,15 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
 
 
 def hover_schedule(cfg: EnvConfig):
-    """(tick, scenario id) -> [] 1.0 while each follower's target is the hover point above its
-    pad, else 0.0."""
+    """(tick, scenario id, hold []) -> [] 1.0 while each follower's target is the hover point
+    above its pad (always in the hold stage), else 0.0."""
     task, hz = cfg.task, cfg.system.physics_hz
-    if task.stage == "hold":
-        return lambda tick, scenario: jnp.ones(())
     if may_relocate(cfg):
         until = round((task.relocate_at + task.relocate_s + task.descend_after) * hz)
-        return lambda tick, scenario: ((tick < until) & (scenario == RELOCATED)).astype(jnp.float32)
-    return lambda tick, scenario: jnp.zeros(())
+        land = lambda tick, scenario: ((tick < until) & (scenario == RELOCATED)).astype(jnp.float32)  # noqa: E731
+    else:
+        land = lambda tick, scenario: jnp.zeros(())  # noqa: E731
+    return lambda tick, scenario, hold: jnp.where(jnp.asarray(hold) > 0.5, 1.0, land(tick, scenario))
 
 
 def glide_drive(cfg: EnvConfig, team: Team):

@@ -78,16 +78,17 @@ def _rollout(cfg: EnvConfig, arch: tuple, trials: int, seed: int, steps: int):
     pad_of = jnp.asarray(env.assigned_pad)
 
     def record(state):
-        def one(ts, tick, scenario, metrics):
+        def one(ts, tick, scenario, hold, metrics):
             s = team.sensors(ts.data)
             q = team.leader_quat(ts.data)
-            hover = env.hover_at(tick, scenario)
+            hover = env.hover_at(tick, scenario, hold)
             return dict(pos=s.pos, vel=s.vel, pad=team.pad_pos(ts.data)[pad_of],
                         target=env.landing_points(ts.data, hover), hover=hover,
                         crash=metrics["crash"] > 0, blowup=metrics["blowup"] > 0, leader_quat=q,
                         leader_tilt=quat_tilt(q), leg_x=foot_lift(cfg.system.levelling, ts.level.x),
                         qpos=ts.data.qpos)
-        return jax.vmap(one)(state.pipeline_state, state.info["tick"], state.info["scenario"], state.metrics)
+        info = state.info
+        return jax.vmap(one)(state.pipeline_state, info["tick"], info["scenario"], info["hold"], state.metrics)
 
     @jax.jit
     def rollout(params, keys):
