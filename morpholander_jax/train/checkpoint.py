@@ -29,7 +29,10 @@ import orbax.checkpoint as ocp
 
 from morpholander_jax.train.orbax_reports import drop_late_reports, one_line, quiet, write_error
 
-FORMAT = 2  # 1: the learner and position only (exportable, not resumable)
+# 1: the learner and position only; 2: `stage` the plan's, worlds without their episode's stage
+# (both exportable, not resumable); 3: `stage` the curriculum's (envs.STAGES index)
+FORMAT = 3
+READABLE = (1, 2, FORMAT)
 SELECTIONS = ("best", "latest")
 
 
@@ -196,7 +199,7 @@ class Checkpoints:
 
     def meta(self, step: int) -> dict:
         meta = self._read(step, meta=ocp.args.JsonRestore())["meta"]
-        if not isinstance(meta, dict) or meta.get("format") not in (1, FORMAT):
+        if not isinstance(meta, dict) or meta.get("format") not in READABLE:
             got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
             raise Unreadable(f"checkpoint {self.path(step)} has format {got}, this version reads {FORMAT}")
         return meta

@@ -77,9 +77,13 @@ class PPOConfig:
 @dataclasses.dataclass(frozen=True)
 class CurriculumConfig:
     """The paper's two stages: `hold` (start near the hover point above the pad and hold it) for
-    `hold_fraction` of the env steps, then the scenario itself (`land`). 0 skips stage 1, 1 trains
-    stage 1 only."""
+    the first `hold_fraction` of the env steps, then the scenario itself (`land`). 0 skips stage 1,
+    1 trains stage 1 only. Over the land stage the start may grow: `env.task.air_start_fraction`
+    and `env.task.start_distance` are the values at its start and move linearly by `*_change`
+    to its end (train/curriculum.py). Every value here is batched in a sweep."""
     hold_fraction: float = 0.2
+    air_start_fraction_change: float = 0.0  # e.g. -0.3: env.task's 0.3 of air starts falls to none
+    start_distance_change: float = 0.0  # m
 
     def validate(self):
         require(0 <= self.hold_fraction <= 1, "hold_fraction", f"must be in [0, 1], got {self.hold_fraction}")
@@ -118,10 +122,29 @@ class TrainConfig:
         require(self.keep_checkpoints >= 1, "keep_checkpoints", "must be >= 1")
         require(self.env.task.stage == "land", "env.task.stage",
                 "is set per curriculum stage; leave it 'land' and use curriculum.hold_fraction")
+        task, c = self.env.task, self.curriculum
+        end = task.air_start_fraction + c.air_start_fraction_change
+        require(0 <= end <= 1, "curriculum.air_start_fraction_change",
+                f"takes env.task.air_start_fraction to {end:g}, outside [0, 1]")
+        end = task.start_distance + c.start_distance_change
+        reach = 0.5 * end + task.start_jitter + 0.5 * task.start_separation
+        require(end >= 0 and reach < task.bounds_xy, "curriculum.start_distance_change",
+                f"takes env.task.start_distance to {end:g}: the start line must stay inside bounds_xy = "
+                f"{task.bounds_xy} and the distance >= 0")
 
 
 # Keys a sweep trains batched (train/ppo.py `Hyper`): numbers that enter the traced program only.
 BATCHED_PPO_KEYS = ("learning_rate", "desired_kl", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
                     "reward_scaling", "max_grad_norm")
+# the start curriculum: the stage boundary, and the start geometry at the land stage's start and its change
+BATCHED_CURRICULUM_KEYS = ("curriculum.hold_fraction", "env.task.air_start_fraction",
+                           "curriculum.air_start_fraction_change", "env.task.start_distance",
+                           "curriculum.start_distance_change", "env.task.hold_radius")
 BATCHED_KEYS = (("seed",) + tuple(f"ppo.{k}" for k in BATCHED_PPO_KEYS)
-                + tuple(f"env.reward.{w}" for w in REWARD_WEIGHTS))
+                + tuple(f"env.reward.{w}" for w in REWARD_WEIGHTS) + BATCHED_CURRICULUM_KEYS)
+# Keys that shape the program (a sweep's members differing there train one group after another):
+# examples for `sweep --help` and docs/sweep.md; every key not batched is one.
+GROUPING_EXAMPLES = ("ppo.num_envs", "ppo.batch_size", "ppo.num_minibatches", "ppo.unroll_length",
+                     "ppo.num_timesteps", "ppo.num_evals", "ppo.policy_hidden", "ppo.value_hidden",
+                     "ppo.learning_rate_schedule", "env.task.scenario", "env.task.episode_s", "env.task.hover_height",
+                     "env.reward.proximity_radius", "env.system.*")

@@ -1,10 +1,14 @@
-"""The run's plan: curriculum stages, each a number of evaluation intervals of equal epochs.
+"""The run's plan: evaluation intervals of equal epochs over the whole run.
 
 An epoch is one call of the compiled training program (`steps_per_epoch` PPO training steps);
 an evaluation (and a checkpoint) follows every `epochs_per_eval` epochs. An epoch is one PPO
 training step: splitting an interval into epochs changes no arithmetic, and between two epochs
 the progress bar moves and a stop request (SIGINT, SIGTERM) takes effect, so a stop comes within
 one training step. The device waits for the host about a millisecond per epoch.
+
+The curriculum's stages are no part of the plan: a training step's stage is a traced value of
+its env step (train/curriculum.py), so one program trains every stage and members with different
+curricula share it. The plan is one segment (`Stage`); the list keeps the drivers' loops general.
 """
 from __future__ import annotations
 
@@ -16,8 +20,9 @@ from morpholander_jax.train.config import TrainConfig
 
 @dataclasses.dataclass(frozen=True)
 class Stage:
-    name: str  # "hold" or "land": the env's task.stage
-    evals: int  # evaluation intervals in the stage
+    """A segment of the plan run by one compiled epoch program."""
+    name: str
+    evals: int  # evaluation intervals in the segment
     epochs_per_eval: int
     steps_per_epoch: int  # PPO training steps per epoch
 
@@ -34,21 +39,12 @@ class Stage:
 
 
 def plan(cfg: TrainConfig) -> list[Stage]:
-    """Split num_timesteps and the num_evals - 1 intervals after the initial evaluation over the
-    curriculum stages (ValueError if a stage would get none)."""
+    """num_timesteps split over the num_evals - 1 intervals after the initial evaluation, whole
+    training steps each (rounded up)."""
     p = cfg.ppo
     intervals = p.num_evals - 1
-    fractions = [("hold", cfg.curriculum.hold_fraction), ("land", 1.0 - cfg.curriculum.hold_fraction)]
-    fractions = [(n, f) for n, f in fractions if f > 0]
-    if len(fractions) > intervals:
-        raise ValueError(f"ppo.num_evals = {p.num_evals} leaves fewer evaluation intervals than curriculum stages")
-    counts = [max(1, round(intervals * f)) for _, f in fractions]
-    counts[-1] = intervals - sum(counts[:-1])
-    stages = []
-    for (name, f), n in zip(fractions, counts):
-        per = max(1, math.ceil(p.num_timesteps * f / (n * p.env_steps_per_training_step)))
-        stages.append(Stage(name, n, per, 1))
-    return stages
+    per = max(1, math.ceil(p.num_timesteps / (intervals * p.env_steps_per_training_step)))
+    return [Stage("train", intervals, per, 1)]
 
 
 def total_env_steps(cfg: TrainConfig, stages: list[Stage]) -> int:

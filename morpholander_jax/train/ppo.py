@@ -1,24 +1,25 @@
 """PPO for K members at once from brax's public parts, the world axis sharded over devices.
 
 A member is a TrainConfig. Members trained together share everything that shapes the program
-(environment structure, world and batch counts, networks, curriculum plan) and may differ in the
-BATCHED keys (`Hyper`): PPO's numeric hyperparameters, the reward weights and the seed. `train`
+(environment structure, world and batch counts, networks, plan) and may differ in the BATCHED
+keys (`Hyper`): PPO's numeric hyperparameters, the reward weights, the start curriculum (stage
+boundary, air starts, start distance, hold radius: train/curriculum.py) and the seed. `train`
 is K = 1. Each member has its own worlds (terrains, masses and lags from its seed), networks,
 normaliser and optimizer; nothing is reduced across members, so a member trains the same batched
 as alone.
 
-Programs (each compiled once per stage and member count, ahead of time, so a later call with
-other input layouts fails instead of recompiling):
+Programs (each compiled once per member count, ahead of time, so a later call with other input
+layouts fails instead of recompiling; every curriculum stage runs in the same programs):
   init(hyper) -> TrainState [K]
-  start(stage, train, hyper) -> Carry [K]: the stage's fresh worlds
+  start(stage, train, hyper) -> Carry [K]: fresh worlds
   epoch(stage, carry, hyper) -> (Carry, metrics [K]): `steps_per_epoch` PPO training steps,
-      each `unrolls` x (a new pool of fresh starts, then `generate_unroll` of unroll_length
-      steps), the normaliser update,
+      each `unrolls` x (a new pool of fresh starts, of the step's curriculum, then
+      `generate_unroll` of unroll_length steps), the normaliser update,
       num_updates_per_batch passes of num_minibatches minibatches (GAE inside brax's
       `compute_ppo_loss`), clipped adam; the carry is donated
   evaluate(stage, train, hyper) -> per-world episode sums [K, num_eval_envs]: one episode of
-      the deterministic policy on the member's evaluation worlds (the same worlds and starts at
-      every evaluation, so evaluations differ only by the policy)
+      the deterministic policy on the member's evaluation worlds (the same worlds and keys at
+      every evaluation; the starts are the learner's curriculum stage's, never in the air)
 Inside `jax.shard_map` over the mesh axis WORLDS every device steps its slice of the worlds;
 gradients and the normaliser's statistics are averaged over the axis, so parameters stay
 replicated. Per-world random draws (terrains, resets) come from the world's global index and do
@@ -43,12 +44,13 @@ from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 from jax.sharding import PartitionSpec as P
 
-from morpholander_jax.config import get_path
+from morpholander_jax.config import get_path, set_path
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.rewards import WEIGHTS
 from morpholander_jax.envs.scenarios import CRASH_CAUSES
 from morpholander_jax.envs.wrappers import randomization_fn, wrap_for_training
-from morpholander_jax.train.config import ADAPTIVE_LR_BOUNDS, BATCHED_PPO_KEYS, TrainConfig
+from morpholander_jax.train import curriculum
+from morpholander_jax.train.config import ADAPTIVE_LR_BOUNDS, BATCHED_CURRICULUM_KEYS, BATCHED_PPO_KEYS, TrainConfig
 from morpholander_jax.train.devices import WORLDS, mesh, replicated
 from morpholander_jax.train.networks import make_team_networks
 from morpholander_jax.train.plan import Stage, plan
@@ -68,6 +70,7 @@ class Hyper:
     seed: jax.Array
     ppo: dict  # PPO_KEYS -> []
     reward: dict  # WEIGHTS -> []
+    curriculum: dict  # curriculum.KEYS -> []
 
 
 @struct.dataclass
@@ -92,7 +95,9 @@ def hyper_of(cfgs: list[TrainConfig]) -> Hyper:
     """The members' batched values stacked along a leading axis [K]."""
     return Hyper(seed=jnp.array([c.seed for c in cfgs], jnp.int32),
                  ppo={k: jnp.array([getattr(c.ppo, k) for c in cfgs], jnp.float32) for k in PPO_KEYS},
-                 reward={w: jnp.array([getattr(c.env.reward, w) for c in cfgs], jnp.float32) for w in WEIGHTS})
+                 reward={w: jnp.array([getattr(c.env.reward, w) for c in cfgs], jnp.float32) for w in WEIGHTS},
+                 curriculum={k: jnp.array([curriculum.values(c)[k] for c in cfgs], jnp.float32)
+                             for k in curriculum.KEYS})
 
 
 def structure(cfg: TrainConfig) -> TrainConfig:
@@ -101,15 +106,10 @@ def structure(cfg: TrainConfig) -> TrainConfig:
     out = dataclasses.replace(cfg, seed=base.seed)
     out = dataclasses.replace(out, ppo=dataclasses.replace(out.ppo, **{k: getattr(base.ppo, k) for k in PPO_KEYS}))
     reward = dataclasses.replace(out.env.reward, **{w: get_path(base, f"env.reward.{w}") for w in WEIGHTS})
-    return dataclasses.replace(out, env=dataclasses.replace(out.env, reward=reward))
-
-
-def stage_env(cfg: TrainConfig, stage: Stage, evaluation: bool = False) -> LandingEnv:
-    """The stage's env; for evaluation every episode starts as the scenario does (no air starts)."""
-    task = dataclasses.replace(cfg.env.task, stage=stage.name)
-    if evaluation:
-        task = dataclasses.replace(task, air_start_fraction=0.0)
-    return LandingEnv(dataclasses.replace(cfg.env, task=task))
+    out = dataclasses.replace(out, env=dataclasses.replace(out.env, reward=reward))
+    for key in BATCHED_CURRICULUM_KEYS:
+        out = set_path(out, key, repr(get_path(base, key)))
+    return out
 
 
 def env_steps(ts) -> int:
@@ -144,10 +144,14 @@ def adaptive_kl(lr: jax.Array, kl: jax.Array, desired_kl: jax.Array) -> jax.Arra
     return jnp.where((kl < desired_kl / 2.0) & (kl > 0.0), jnp.minimum(hi, lr * 1.5), lr)
 
 
+def _steps(env_steps: types.UInt64) -> jax.Array:
+    """[] float32 of a UInt64 step counter."""
+    return env_steps.hi.astype(jnp.float32) * 2.0 ** 32 + env_steps.lo.astype(jnp.float32)
+
+
 def linear_decay(lr0: jax.Array, env_steps: types.UInt64, num_timesteps: int) -> jax.Array:
     """lr0 falling linearly to 0 at num_timesteps env steps."""
-    done = (env_steps.hi.astype(jnp.float32) * 2.0 ** 32 + env_steps.lo.astype(jnp.float32)) / num_timesteps
-    return lr0 * jnp.clip(1.0 - done, 0.0, 1.0)
+    return lr0 * jnp.clip(1.0 - _steps(env_steps) / num_timesteps, 0.0, 1.0)
 
 
 def _episode_sums(data: types.Transition) -> dict:
@@ -170,9 +174,8 @@ class Trainer:
         self.devices = self.mesh.size
         self.unrolls = p.batch_size * p.num_minibatches // p.num_envs  # unrolls per training step
         self.env_steps_per_training_step = p.env_steps_per_training_step
-        self._envs = [stage_env(cfg, s) for s in self.stages]
-        self._eval_envs = [stage_env(cfg, s, evaluation=True) for s in self.stages]
-        env0 = self._envs[0]
+        # one env for every stage and curriculum: the member's values come in `with_curriculum`
+        self._env = env0 = LandingEnv(cfg.env)
         normalize = running_statistics.normalize if p.normalize_observations else types.identity_observation_preprocessor
         self.network = make_team_networks(env0.n_followers, p.policy_hidden, p.value_hidden,
                                           noise_scale=p.noise_scale, init_scale=p.policy_init_scale)(
@@ -193,7 +196,7 @@ class Trainer:
         """brax's randomization_fn for this device's slice of the worlds of `world_keys` [W, 2].
         Every world is drawn and the slice kept, so that what a world gets (its terrain, masses,
         lags, and in `mix` whether it is rough) depends on its global index only."""
-        rand = randomization_fn(self._envs[stage])
+        rand = randomization_fn(self._env)
         n = world_keys.shape[0] // self.devices
         offset = jax.lax.axis_index(WORLDS) * n
 
@@ -205,17 +208,25 @@ class Trainer:
 
         return local
 
-    def _train_env(self, stage: int, hyper: Hyper):
-        """The member's training worlds on this device, auto-resetting (envs/wrappers.py)."""
+    def _worlds(self, stage: int, hyper: Hyper):
+        """(models, in_axes) of the member's training worlds on this device (randomized)."""
         rand = self._randomization(stage, jax.random.split(_keys(hyper.seed).worlds, self.cfg.ppo.num_envs))
-        return wrap_for_training(self._envs[stage].with_reward_weights(hyper.reward), self.cfg.env.episode_steps, 1,
-                                 randomization_fn=rand)
+        return rand(self._env.sys)
 
-    def _eval_env(self, stage: int, hyper: Hyper, world_keys: jax.Array):
+    def _train_env(self, hyper: Hyper, env_steps: types.UInt64, worlds):
+        """The member's training worlds (`_worlds`) on this device, auto-resetting
+        (envs/wrappers.py), their fresh starts of the curriculum of a training step starting at
+        `env_steps`."""
+        now = curriculum.now(hyper.curriculum, _steps(env_steps))
+        env = self._env.with_reward_weights(hyper.reward).with_curriculum(now)
+        return wrap_for_training(env, self.cfg.env.episode_steps, 1, randomization_fn=lambda model: worlds)
+
+    def _eval_env(self, stage: int, hyper: Hyper, world_keys: jax.Array, env_steps: types.UInt64):
         """The member's evaluation worlds on this device, with brax's episode sums and no
         auto-reset: one episode is evaluated, and a reset inside the step would only add to the
-        program that XLA compiles."""
-        env = self._eval_envs[stage].with_reward_weights(hyper.reward)
+        program that XLA compiles. Starts: the learner's stage's, never in the air."""
+        now = curriculum.evaluated(hyper.curriculum, _steps(env_steps), self.env_steps_per_training_step)
+        env = self._env.with_reward_weights(hyper.reward).with_curriculum(now)
         batched = DomainRandomizationVmapWrapper(env, self._randomization(stage, world_keys))
         episodes = EpisodeWrapper(batched, self.cfg.env.episode_steps, 1)
         return EvalWrapper(episodes)
@@ -232,12 +243,12 @@ class Trainer:
     def _start_one(self, stage: int, ts: TrainState, hyper: Hyper) -> Carry:
         k = _keys(hyper.seed)
         resets = jax.random.split(jax.random.fold_in(k.worlds, 1 + stage), self.cfg.ppo.num_envs)
-        state = self._train_env(stage, hyper).reset(self._local(resets))
+        state = self._train_env(hyper, ts.env_steps, self._worlds(stage, hyper)).reset(self._local(resets))
         return Carry(train=ts, env=state, key=jax.random.fold_in(k.train, stage))
 
     def _epoch_one(self, stage: int, carry: Carry, hyper: Hyper):
         p, h = self.cfg.ppo, hyper.ppo
-        env = self._train_env(stage, hyper)
+        worlds = self._worlds(stage, hyper)  # once: only the curriculum changes between training steps
         device = jax.lax.axis_index(WORLDS)
         optimizer = _optimizer(h["max_grad_norm"])
         loss_fn = functools.partial(
@@ -270,6 +281,7 @@ class Trainer:
 
         def training_step(c: Carry, _):
             ts = c.train
+            env = self._train_env(hyper, ts.env_steps, worlds)  # this step's curriculum
             key_sgd, key_unroll, key = jax.random.split(c.key, 3)
             key_sgd, key_unroll = jax.random.fold_in(key_sgd, device), jax.random.fold_in(key_unroll, device)
             policy = self.make_policy((ts.normalizer_params, ts.params.policy, ts.params.value))
@@ -307,7 +319,7 @@ class Trainer:
     def _evaluate_one(self, stage: int, ts: TrainState, hyper: Hyper) -> dict:
         p = self.cfg.ppo
         k_worlds, k_starts = jax.random.split(_keys(hyper.seed).eval)
-        env = self._eval_env(stage, hyper, jax.random.split(k_worlds, p.num_eval_envs))
+        env = self._eval_env(stage, hyper, jax.random.split(k_worlds, p.num_eval_envs), ts.env_steps)
         state = env.reset(self._local(jax.random.split(k_starts, p.num_eval_envs)))
         policy = self.make_policy((ts.normalizer_params, ts.params.policy, ts.params.value),
                                   deterministic=p.deterministic_eval)
@@ -331,7 +343,7 @@ class Trainer:
         time on first use per (name, stage, K) inside `self.phase`."""
         key = (name, stage, jax.tree.leaves(args[-1])[0].shape[0])
         if key not in self._compiled:
-            with self.phase(f"compiling {PROGRAM_NAMES[name]} ({self.stages[stage].name})"):
+            with self.phase(f"compiling {PROGRAM_NAMES[name]}"):
                 t0 = time.perf_counter()
                 jitted = jax.jit(fn, donate_argnums=donate, out_shardings=out_shardings)
                 self._compiled[key] = jitted.lower(*args).compile()

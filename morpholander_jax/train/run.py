@@ -1,6 +1,6 @@
 """`train`: a run folder trained through its curriculum plan by the one trainer (train/ppo.py).
 
-Per stage its programs compile once (shown as phases); per evaluation interval the bar moves per
+Its programs compile once (shown as phases), for every curriculum stage; per evaluation interval the bar moves per
 epoch, then come the evaluation, its metrics.jsonl row and a checkpoint (in that order, so every
 evaluated checkpoint's step has its row). The initial evaluation and checkpoint are at step 0.
 
@@ -33,7 +33,9 @@ import numpy as np
 
 from morpholander_jax.config import to_json
 from morpholander_jax.files import atomic_write, remove_leftovers
+from morpholander_jax.envs.config import STAGES
 from morpholander_jax.train import eval_summary
+from morpholander_jax.train.curriculum import stage_at
 from morpholander_jax.train.checkpoint import FORMAT, Checkpoints, Unreadable
 from morpholander_jax.train.orbax_reports import one_line
 from morpholander_jax.train.config import TrainConfig
@@ -158,18 +160,19 @@ class _Run:
                              "with the version that wrote it")
         try:
             at = position(self.cfg, self.stages, self.evals, meta["evals_done"], meta.get("epochs", 0))
-            if at != (meta["stage"], step) or meta["env_steps"] != step:
-                raise ValueError(f"its position is env step {at[1]} (stage {at[0]}) of this run's plan")
+            if at[1] != step or meta["env_steps"] != step or meta["stage"] != stage_at(self.cfg, step):
+                raise ValueError(f"its position is env step {at[1]} (curriculum stage "
+                                 f"{STAGES[stage_at(self.cfg, at[1])]}) of this run's plan")
             env_saved = meta["env_saved"]
         except (KeyError, TypeError, ValueError) as exc:
             raise Unreadable(f"{where} is not this run's: {exc if isinstance(exc, ValueError) else one_line(exc)}"
                              ) from None
-        shapes = self.trainer.carry_shapes(meta["stage"], self.hyper)
+        shapes = self.trainer.carry_shapes(at[0], self.hyper)
         ts = ckpts.restore(step, _member_shapes(shapes.train))
         if env_steps(ts) != step:
             raise Unreadable(f"{where} is not this run's: its learner is at {env_steps(ts)} env steps")
         key, env = ckpts.restore_run(step, _member_shapes(shapes.key), _member_shapes(shapes.env), env_saved)
-        return meta, ts, key, env
+        return dict(meta, segment=at[0]), ts, key, env
 
     def restore(self) -> Carry | None:
         """The carry of the newest checkpoint that restores (its position, wall clock and rows
@@ -198,8 +201,8 @@ class _Run:
         self.last = rows[-1] if rows and rows[-1]["step"] == step else {}
         m = self.trainer.mesh
         ts = _device(ts, replicated(m))
-        if env is None:  # a multi-process run keeps no worlds: the stage's fresh ones
-            return self.trainer.start(meta["stage"], ts, self.hyper)
+        if env is None:  # a multi-process run keeps no worlds: fresh ones
+            return self.trainer.start(meta["segment"], ts, self.hyper)
         return Carry(train=ts, env=_device(env, worlds_sharded(m)), key=_device(key, replicated(m)))
 
     def evaluate(self, stage: int, carry: Carry, progress: Progress, training: dict, save: bool = True) -> None:
@@ -209,7 +212,8 @@ class _Run:
             per_world = jax.device_get(self.trainer.evaluate(stage, carry.train, self.hyper))
             per_world = {k: np.asarray(v)[0] for k, v in per_world.items()}
             metrics = eval_summary.summarize(per_world, time.perf_counter() - t0, self.cfg.env)
-        self.last = self.logger.log(self.step(), self.wall(), {**training, **metrics}, stage=self.stages[stage].name)
+        self.last = self.logger.log(self.step(), self.wall(), {**training, **metrics},
+                                    stage=STAGES[stage_at(self.cfg, self.step())])
         progress.show_row(self.last)
         if save:
             self.checkpoint(stage, carry, {"eval": eval_summary.for_checkpoint(metrics)})
@@ -219,7 +223,8 @@ class _Run:
         (`extra`), between two with the interval's running sums."""
         state = _host(carry.train)
         assert env_steps(state) == self.step(), (env_steps(state), self.step())
-        meta = {"stage": stage, "stage_name": self.stages[stage].name, "evals_done": self.done,
+        at = stage_at(self.cfg, self.step())  # the curriculum's: `best` prefers the later
+        meta = {"stage": at, "stage_name": STAGES[at], "evals_done": self.done,
                 "wall_s": self.wall(), "train_s": self.train_s, **(extra or {})}
         if self.epochs:
             meta.update(epochs=self.epochs, interval_s=self.interval_s,
@@ -270,7 +275,7 @@ def _train(run: _Run, resume: bool, progress: Progress, stop: StopRequests) -> N
             stage = next_stage
             carry = run.trainer.start(stage, carry.train, run.hyper)
             run.trainer.prepare(stage, carry, run.hyper)
-        if stop():  # at a checkpoint (a stage's fresh worlds come from its learner)
+        if stop():  # at a checkpoint
             raise run.stopped(stop.signum)
         per_epoch = run.stages[stage].steps_per_epoch * cfg.ppo.env_steps_per_training_step
         start = run.epochs
