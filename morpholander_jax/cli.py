@@ -22,12 +22,14 @@ from morpholander_jax.config import ConfigError, override, to_json, validate
 SWEEP_HELP = """Train every member of a sweep (an experiment file defining SWEEP: grid, random draws, seeds),
 evaluate each with the eval protocol, and write sweep.csv, sweep.md and sweep.png.
 
-Batched keys (members differing only in these train together, vmapped in one XLA program):
+Batched keys (members differing only in these train together, vmapped in one XLA program;
+the curriculum's too: its stage and start values are traced per member):
   {batched}
-Every other key (world and batch counts, networks, scenario, curriculum.hold_fraction, task
-geometry, env.reward.proximity_radius, ...) changes the program: members differing there train one
-group after another in this process. Running a sweep again into the same --out resumes it:
-finished members are skipped, trained ones (listed in groups.json) only evaluated."""
+Grouping keys: every other key changes the program (array shapes, networks, world counts,
+scenario), e.g. {grouping};
+members differing there train one group after another in this process.
+Running a sweep again into the same --out resumes it: finished members are skipped, trained ones
+(listed in groups.json) only evaluated."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,6 +77,11 @@ def _shipped(kind: str) -> str:
 def _batched_keys() -> str:
     from morpholander_jax.train.config import BATCHED_KEYS  # jax-free: keeps --help fast
     return ", ".join(BATCHED_KEYS)
+
+
+def _grouping_keys() -> str:
+    from morpholander_jax.train.config import GROUPING_EXAMPLES
+    return ", ".join(GROUPING_EXAMPLES)
 
 
 # `--set a=1 b=2` and `--set a=1 --set b=2` both give [a=1, b=2]; no command has positionals to swallow
@@ -129,7 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-video", action="store_true", help="skip the GIFs")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     w = sub.add_parser("sweep", help="train many configurations at once and rank them with the eval protocol",
-                       description=SWEEP_HELP.format(batched=_batched_keys()), formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=SWEEP_HELP.format(batched=_batched_keys(), grouping=_grouping_keys()),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     w.add_argument("--config", type=pathlib.Path, required=True,
                    help=f"experiment file defining SWEEP, or a shipped sweep's name ({_shipped('sweep')})")
     w.add_argument("--out", type=pathlib.Path, default=None, help="sweep folder (default runs/<config name>)")

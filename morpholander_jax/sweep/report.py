@@ -1,8 +1,10 @@
-"""The sweep's tables and plot: sweep.csv, sweep.md, sweep.png.
+"""The sweep's tables and plots: sweep.csv, sweep.md, sweep.png, curves.png.
 
 One row per member: its swept values and seed, per evaluated experiment the mean landing shift
-(cm, the paper's evaluation protocol; empty where no follower landed), success rate and crash rate, the last
-training epoch's landing error and return, env steps, and the wall-clock of its batched group.
+(cm, the paper's evaluation protocol; empty where no follower landed), success rate (the share of
+followers landed), crashes and crash rate, the last training epoch's landing error and return,
+env steps, and the wall-clock of its batched group. curves.png: every member's learning curves
+(its metrics.jsonl rows against env steps), one line each.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ def row(member: str, values: dict, results: dict, last: dict, steps: int, group_
         o = m["overall"]
         out[f"{name}_shift_cm"] = o["landing_shift_cm"]["mean"]
         out[f"{name}_success"] = o["success_rate"]
+        out[f"{name}_crashes"] = o["crashes"]
         out[f"{name}_crash_rate"] = o["crash_rate"]
     out.update(train_error_cm=last.get("episode/landing_error_cm"), train_return=last.get("episode/sum_reward"),
                env_steps=steps, group_size=group_size, group_wall_s=group_wall_s, eval_wall_s=eval_wall_s)
@@ -105,12 +108,45 @@ def plot(rows: list[dict], keys: list[str], experiments, out: pathlib.Path) -> p
     return path
 
 
+CURVES = (("episode/sum_reward", "training episode return"), ("episode/landing_error_cm", "training landing error [cm]"),
+          ("episode/success", "training success rate"), ("episode/crash", "training crash rate"))
+
+
+def curves(metrics: dict[str, pathlib.Path], labels: dict[str, str], out: pathlib.Path) -> pathlib.Path | None:
+    """curves.png: the CURVES of every member (id -> its metrics.jsonl) against env steps, one
+    line per member labelled by its swept values; None without any rows."""
+    runs = {m: [json.loads(t) for t in p.read_text().splitlines() if t.strip()]
+            for m, p in metrics.items() if p.is_file()}
+    runs = {m: r for m, r in runs.items() if r}
+    if not runs:
+        return None
+    fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.4), squeeze=False)
+    for ax, (key, title) in zip(axes[0], CURVES):
+        for m, rs in runs.items():
+            pts = [(r["step"], r[key]) for r in rs if r.get(key) is not None]
+            if pts:
+                ax.plot(*zip(*pts), marker=".", label=f"{m} {labels.get(m, '')}".strip())
+        ax.set_xlabel("env steps")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write(out: pathlib.Path, rows: list[dict], keys: list[str], experiments, group_log: list[dict],
-          sweep: dict) -> None:
+          sweep: dict, metrics: dict[str, pathlib.Path] | None = None) -> None:
+    """The tables and plots; `metrics`: member id -> metrics.jsonl, for curves.png."""
     (out / "sweep.csv").write_text(csv_text(rows))
     (out / "sweep.md").write_text(f"# Sweep\n\nBase and swept values: `sweep.json`.\n\n{markdown(rows, group_log)}")
     if rows:
         plot(rows, keys, experiments, out)
+        labels = {r["member"]: ", ".join(f"{k.split('.')[-1]}={r[k]}" for k in keys if k != "seed" and k in r)
+                  for r in rows}
+        curves(metrics or {}, labels, out)
     (out / "summary.json").write_text(json.dumps({"members": len(rows), "groups": group_log,
                                                   "swept": list(sweep["grid"]) + list(sweep["random"]),
                                                   "seeds": sweep["seeds"]}, indent=2))

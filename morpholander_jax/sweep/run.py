@@ -3,7 +3,8 @@
 Folder: sweep.json (the resolved sweep), members/<id>/ (a run folder each: config.json,
 values.json, metrics.jsonl, checkpoints/, learning_curve.png, eval/ from the paper's evaluation protocol,
 row.json once finished), groups.json (wall-clock per group and, with compare_sequential, the
-batched against sequential times), sweep.csv, sweep.md and sweep.png.
+batched against sequential times), sweep.csv, sweep.md, sweep.png and curves.png (the members'
+learning curves).
 
 Resume (the sweep run again into its folder): a member with row.json is finished and skipped; a
 member listed in groups.json finished training (its final checkpoint is saved) and is only
@@ -23,11 +24,13 @@ import numpy as np
 from tqdm import tqdm
 
 from morpholander_jax.config import ConfigError, to_dict, to_json
+from morpholander_jax.envs.config import STAGES
 from morpholander_jax.evaluate.protocol import evaluate
 from morpholander_jax.export.from_run import run_policy
 from morpholander_jax.sweep import report
 from morpholander_jax.sweep.spec import SweepConfig, members
 from morpholander_jax.train.checkpoint import Checkpoints
+from morpholander_jax.train.curriculum import stage_at
 from morpholander_jax.train.interval import means, member, run_interval
 from morpholander_jax.train.plan import plan
 from morpholander_jax.train.plots import learning_curve
@@ -82,8 +85,8 @@ def _train_group(trainer: Trainer, cfgs, dirs, bar) -> tuple:
                 interval_s.append(round(seconds, 3))
                 steps += stage.steps_per_eval * trainer.env_steps_per_training_step
                 for k, f in enumerate(logs):
-                    row = {"step": steps, "wall_s": round(time.time() - t0, 3), "stage": stage.name,
-                           **member(metrics, k)}
+                    row = {"step": steps, "wall_s": round(time.time() - t0, 3),
+                           "stage": STAGES[stage_at(cfgs[k], steps)], **member(metrics, k)}
                     f.write(json.dumps(row) + "\n")
                     f.flush()
                 bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
@@ -100,12 +103,12 @@ def _member(ts, k: int):
     return jax.tree.map(lambda x: np.asarray(x)[k], jax.device_get(ts))
 
 
-def _save(directory: pathlib.Path, state, trainer: Trainer) -> None:
+def _save(directory: pathlib.Path, state, trainer: Trainer, cfg) -> None:
     """The member's final learner (no worlds: a sweep resumes by training a member again)."""
     ckpts = Checkpoints(directory)
     try:
-        last = trainer.stages[-1]
-        ckpts.save(env_steps(state), state, {"stage": len(trainer.stages) - 1, "stage_name": last.name,
+        at = stage_at(cfg, env_steps(state))
+        ckpts.save(env_steps(state), state, {"stage": at, "stage_name": STAGES[at],
                                              "evals_done": sum(s.evals for s in trainer.stages)})
     finally:
         ckpts.close()
@@ -154,7 +157,7 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
             entry = {"members": [member_id(i) for i in g], "batched_wall_s": wall, "batched_interval_s": interval_s,
                      "device": jax.devices()[0].device_kind, "worlds_per_member": cfgs[0].ppo.num_envs}
             for k, i in enumerate(g):
-                _save(dirs[i] / "checkpoints", _member(ts, k), trainer)
+                _save(dirs[i] / "checkpoints", _member(ts, k), trainer, cfgs[k])
             if sweep.compare_sequential and len(g) > 1:
                 bar.set_description("sweep: the same members one by one")
                 alone = []
@@ -162,7 +165,7 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
                     alone_dir = dirs[i] / "alone"
                     alone_dir.mkdir()
                     ts1, wall1, _ = _train_group(trainer, [cfgs[k]], [alone_dir], bar)
-                    _save(alone_dir / "checkpoints", _member(ts1, 0), trainer)
+                    _save(alone_dir / "checkpoints", _member(ts1, 0), trainer, cfgs[k])
                     alone.append(wall1)
                 entry.update(sequential_wall_s=round(sum(alone), 2), sequential_member_s=alone,
                              speedup=round(sum(alone) / wall, 2))
@@ -176,5 +179,6 @@ def run_sweep(sweep: SweepConfig, out: pathlib.Path, show_progress: bool = True)
         bar.close()
     rows = [json.loads((d / "row.json").read_text()) for d in dirs if (d / "row.json").is_file()]
     keys = [k for k in listed[0][0]] if listed else []
-    report.write(out, rows, keys, sweep.protocol.experiments, group_log, to_dict(sweep))
+    report.write(out, rows, keys, sweep.protocol.experiments, group_log, to_dict(sweep),
+                 {member_id(i): dirs[i] / "metrics.jsonl" for i in range(len(listed))})
     return rows
