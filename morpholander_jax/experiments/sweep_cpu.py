@@ -1,6 +1,14 @@
-"""`make sweep` on a CPU: 4 members (learning rate x velocity weight alpha) on `even`, batched in
-one program, each evaluated on 8 held-out `even` trials. About 15 minutes on 2 cores.
-Sized like `cpu.py` (32 worlds, unroll 10): many small PPO training steps, 64 per member."""
+"""`make sweep` on a CPU: 4 members over the curriculum on `even`, batched in one program, each
+evaluated on 8 held-out `even` trials (the paper's protocol: landed, shift, crashes).
+
+The grid is how the curriculum starts and grows: a hold stage for the first 0 or 20 % of the env
+steps (`curriculum.hold_fraction`), crossed with the share of air starts staying at `cpu.py`'s
+0.3 or falling from it to none over the land stage (`curriculum.air_start_fraction_change`). The
+member with 0 and 0 trains `make train`'s curriculum. Every curriculum value is traced per
+member, so the four share one compiled program (docs/sweep.md). Sized like `cpu.py` (32 worlds,
+unroll 10): 50 PPO training steps per member, a row of its learning curve every 10; about 15
+minutes on 2 cores.
+"""
 import dataclasses
 
 from morpholander_jax.config import override
@@ -10,19 +18,20 @@ from morpholander_jax.train.config import TrainConfig
 
 BASE = override(TrainConfig(), [
     "env.task.scenario=even",
-    "curriculum.hold_fraction=0",
-    "ppo.num_timesteps=80000",
+    "env.task.air_start_fraction=0.3",
+    "ppo.num_timesteps=64000",
     "ppo.num_envs=32",
     "ppo.batch_size=32",
     "ppo.num_minibatches=4",
     "ppo.unroll_length=10",
     "ppo.num_updates_per_batch=4",
-    "ppo.num_evals=3",
+    "ppo.num_evals=6",
+    "ppo.learning_rate=1e-3",
 ])
 
 SWEEP = SweepConfig(
     base=BASE,
-    grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.velocity=0.1,0.4"),
+    grid=("curriculum.hold_fraction=0,0.2", "curriculum.air_start_fraction_change=0,-0.3"),
     seeds=1,
     protocol=dataclasses.replace(Protocol(), experiments=("even",), trials=8, video=False),
 )

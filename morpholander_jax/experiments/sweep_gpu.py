@@ -1,5 +1,6 @@
 """GPU sweep: 4 members (learning rate x velocity weight alpha), 1024 worlds each, the paper's
-two-stage curriculum on `even`, batched in one program; compare_sequential also trains each
+two-stage curriculum on `even`, batched in one program (curriculum values batch too: see
+sweep_cpu.py); compare_sequential also trains each
 member alone, so the batched speed-up is measured in the same run. Sized for one 10-minute
 command on one GPU (`--set base.ppo.num_timesteps=...` for longer runs)."""
 import dataclasses
