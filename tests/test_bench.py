@@ -12,7 +12,7 @@ def test_train_bench_config_is_valid(worlds):
     cfg = train_config(worlds, 5, TrainConfig())
     validate(cfg)
     stages = plan(cfg)
-    assert [s.name for s in stages] == ["land"] and stages[0].evals == 2 and stages[0].steps_per_eval == 5
+    assert [s.name for s in stages] == ["train"] and stages[0].evals == 2 and stages[0].steps_per_eval == 5
     assert cfg.ppo.batch_size * cfg.ppo.num_minibatches == 4 * worlds or worlds < 8
 
 

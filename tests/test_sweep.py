@@ -1,6 +1,6 @@
 """Sweeps: specs and their errors, grouping by program structure, a tiny batched sweep
-on CPU whose members train as they would alone, and resume that skips finished members and
-only evaluates trained ones."""
+on CPU whose members (differing in PPO numbers, reward weights and the curriculum) train as they
+would alone, and resume that skips finished members and only evaluates trained ones."""
 import dataclasses
 import json
 import os
@@ -45,11 +45,22 @@ def test_grid_random_and_seeds_make_members():
 
 def test_members_differing_in_batched_keys_share_a_program():
     sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=1e-4,1e-3", "env.reward.proximity=0.5,1.0",
-                                         "env.task.start_distance=1.0,1.5"), seeds=2)
+                                         "curriculum.hold_fraction=0,0.3", "env.task.start_distance=1.0,1.5",
+                                         "env.task.hover_height=0.3,0.4"), seeds=2)
     g = groups(sweep)
-    assert len(g) == 2 and sorted(map(len, g)) == [8, 8]  # start_distance is structural
+    assert len(g) == 2 and sorted(map(len, g)) == [32, 32]  # hover_height is structural, the curriculum is not
     ms = members(sweep)
-    assert all(len({ms[i][1].env.task.start_distance for i in grp}) == 1 for grp in g)
+    assert all(len({ms[i][1].env.task.hover_height for i in grp}) == 1 for grp in g)
+
+
+def test_sweep_help_lists_batched_and_grouping_keys(capsys):
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    batched, grouping = text.split("Grouping keys:")
+    assert all(k in batched for k in ("ppo.learning_rate", "env.reward.velocity", "curriculum.hold_fraction",
+                                      "env.task.air_start_fraction", "curriculum.air_start_fraction_change"))
+    assert "ppo.num_envs" in grouping and "env.task.scenario" in grouping and "ppo.num_envs" not in batched
 
 
 @pytest.mark.parametrize("field, value, message", [
@@ -102,10 +113,18 @@ def _distance(a, b):
     return float(np.sqrt(sum(np.sum((x - y) ** 2) for x, y in zip(_leaves(a), _leaves(b)))))
 
 
+# 4 members: hold stage for none or half of the run x 2 draws of learning rate, velocity weight and
+# the air starts' change over the land stage; every member's start distance shrinks by 0.3 m
+SWEPT = SweepConfig(base=override(TINY, ["curriculum.start_distance_change=-0.3", "env.task.hold_radius=0.2"]),
+                    grid=("curriculum.hold_fraction=0,0.5",),
+                    random=("ppo.learning_rate=loguniform(3e-4,1e-3)", "env.reward.velocity=uniform(0.2,0.5)",
+                            "curriculum.air_start_fraction_change=uniform(-0.3,0.3)"),
+                    samples=2, seeds=1, protocol=PROTOCOL, compare_sequential=True)
+
+
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    sweep = SweepConfig(base=TINY, grid=("ppo.learning_rate=3e-4,1e-3", "env.reward.velocity=0.2,0.5"), seeds=1,
-                        protocol=PROTOCOL, compare_sequential=True)
+    sweep = SWEPT
     out = tmp_path_factory.mktemp("sweep")
     rows = run_sweep(sweep, out, show_progress=False)
     return sweep, out, rows
@@ -120,12 +139,21 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
     log = json.loads((out / "groups.json").read_text())
     assert len(log) == 1 and log[0]["members"] == ["m000", "m001", "m002", "m003"] and log[0]["speedup"] > 0
     text = (out / "sweep.csv").read_text().splitlines()
-    assert text[0].startswith("member,ppo.learning_rate,env.reward.velocity,seed,even_shift_cm") and len(text) == 5
-    assert "| m003 | 0.001 | 0.5 | 0 |" in (out / "sweep.md").read_text()
-    assert (out / "sweep.png").stat().st_size > 0
-    for m in ("m000", "m003"):
+    assert text[0].startswith("member,curriculum.hold_fraction,ppo.learning_rate,env.reward.velocity,"
+                              "curriculum.air_start_fraction_change,seed,even_shift_cm,even_success,even_crashes,"
+                              "even_crash_rate") and len(text) == 5
+    values = [v for v, _ in members(sweep)]
+    assert values[3]["curriculum.hold_fraction"] == "0.5" and values[0]["ppo.learning_rate"] != values[1]["ppo.learning_rate"]
+    assert f"| m003 | 0.5 | {values[3]['ppo.learning_rate']} |" in (out / "sweep.md").read_text()
+    assert (out / "sweep.png").stat().st_size > 0 and (out / "curves.png").stat().st_size > 0
+    for m, v in (("m000", values[0]), ("m003", values[3])):
         assert (out / "members" / m / "eval" / "results.json").is_file()
-        assert run_policy(out / "members" / m).header["env_config"]["reward"]["velocity"] in (0.2, 0.5)
+        header = run_policy(out / "members" / m).header["env_config"]
+        assert header["reward"]["velocity"] == float(v["env.reward.velocity"])
+    # the hold stage is each member's own: half the run for m002 and m003, none for m000 and m001
+    stages = {m: [json.loads(t)["stage"] for t in (out / "members" / m / "metrics.jsonl").read_text().splitlines()]
+              for m in ("m000", "m002")}
+    assert stages == {"m000": ["land", "land"], "m002": ["hold", "land"]}
 
 
 def _first_epoch(directory):
@@ -137,7 +165,8 @@ def _first_epoch(directory):
 
 @pytest.mark.timeout(1500)
 def test_batched_member_trains_as_it_would_alone(swept):
-    """Each member trained batched matches the same member trained alone (K=1): the first
+    """Each member trained batched matches the same member trained alone (K=1), its curriculum
+    included (hold stage, air starts and start distance traced per member): the first
     interval's episode returns, landing errors and losses agree to 1e-3 while the members differ
     from one another by far more; after that interval and after training, each member's policy is
     nearer its lone twin than any other member's. Exact equality is not expected: batching

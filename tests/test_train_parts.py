@@ -13,6 +13,7 @@ from brax.training.acme import running_statistics
 
 from morpholander_jax.config import ConfigError, from_dict, override, to_dict, validate
 from morpholander_jax.envs.config import EnvConfig
+from morpholander_jax.train import curriculum
 from morpholander_jax.train.checkpoint import Checkpoints, parse_selection, rank
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.eval_summary import landing_score_cm, summarize
@@ -84,19 +85,57 @@ def test_plan_splits_intervals_epochs_and_steps():
                                    "ppo.num_envs=64"])
     stages = plan(cfg)
     per = 64 * 4 * 20
-    assert [s.name for s in stages] == ["hold", "land"] and [s.evals for s in stages] == [1, 4]
-    assert stages[0].steps_per_eval == -(-20000 // per) == 4 and stages[1].steps_per_eval == -(-80000 // (4 * per)) == 4
+    # one segment for every curriculum stage: 5 intervals of ceil(100000 / (5 * 5120)) = 4 training steps
+    assert [s.name for s in stages] == ["train"] and stages[0].evals == 5 and stages[0].steps_per_eval == 4
     # an epoch is one training step (a stop request takes effect between two)
-    assert [(s.epochs_per_eval, s.steps_per_epoch) for s in stages] == [(4, 1), (4, 1)]
-    assert total_env_steps(cfg, stages) >= 100000
-    assert eval_steps(cfg, stages) == [(0, 4 * per), (1, 8 * per), (1, 12 * per), (1, 16 * per), (1, 20 * per)]
-    only = plan(override(cfg, ["curriculum.hold_fraction=0"]))
-    assert [s.name for s in only] == ["land"] and only[0].evals == 5
+    assert (stages[0].epochs_per_eval, stages[0].steps_per_epoch) == (4, 1)
+    assert total_env_steps(cfg, stages) == 20 * per >= 100000
+    assert eval_steps(cfg, stages) == [(0, 4 * per), (0, 8 * per), (0, 12 * per), (0, 16 * per), (0, 20 * per)]
+    assert plan(override(cfg, ["curriculum.hold_fraction=0.7"])) == stages  # the curriculum is not in the plan
     cpu = plan(override(TrainConfig(), ["ppo.num_timesteps=256000", "ppo.num_evals=5", "ppo.num_envs=32",
                                         "ppo.batch_size=32", "ppo.unroll_length=10", "curriculum.hold_fraction=0"]))
     assert [(s.evals, s.epochs_per_eval, s.steps_per_epoch) for s in cpu] == [(4, 50, 1)]
-    with pytest.raises(ValueError, match="fewer evaluation intervals than curriculum stages"):
-        plan(override(cfg, ["ppo.num_evals=2"]))
+
+
+def test_curriculum_stage_and_growth_by_env_step():
+    """Hand values: 20 training steps of 5120 env steps (102400), hold_fraction 0.25 -> hold for
+    the first 5 steps (25600 env steps); over the land stage (76800 env steps) air starts fall
+    from 0.5 by 0.4 and the start distance grows from 1.0 by 0.5."""
+    cfg = override(TrainConfig(), ["ppo.num_timesteps=100000", "ppo.num_evals=6", "curriculum.hold_fraction=0.25",
+                                   "ppo.batch_size=64", "ppo.num_minibatches=4", "ppo.unroll_length=20",
+                                   "ppo.num_envs=64", "env.task.air_start_fraction=0.5",
+                                   "curriculum.air_start_fraction_change=-0.4", "env.task.start_distance=1.0",
+                                   "curriculum.start_distance_change=0.5", "env.task.hold_radius=0.2"])
+    assert curriculum.hold_steps(cfg) == 25600
+    v = curriculum.values(cfg)
+
+    def at(step, fn=curriculum.now, *args):
+        return {k: float(x) for k, x in fn(v, step, *args).items()}
+
+    assert at(0) == pytest.approx({"hold": 1.0, "air_start_fraction": 0.5, "start_distance": 1.0, "hold_radius": 0.2})
+    assert at(4 * 5120)["hold"] == 1.0 and at(5 * 5120)["hold"] == 0.0  # the 6th step is the first to land
+    assert at(25600 + 38400) == pytest.approx({"hold": 0.0, "air_start_fraction": 0.3, "start_distance": 1.25,
+                                               "hold_radius": 0.2})  # half way through the land stage
+    assert at(102400) == pytest.approx({"hold": 0.0, "air_start_fraction": 0.1, "start_distance": 1.5,
+                                        "hold_radius": 0.2})
+    # an evaluation: the last training step's stage and geometry, no air starts
+    assert at(5 * 5120, curriculum.evaluated, 5120) == pytest.approx(
+        {"hold": 1.0, "air_start_fraction": 0.0, "start_distance": 1.0, "hold_radius": 0.2})
+    assert at(0, curriculum.evaluated, 5120)["hold"] == 1.0 and at(6 * 5120, curriculum.evaluated, 5120)["hold"] == 0.0
+    assert [curriculum.stage_at(cfg, s) for s in (0, 5 * 5120, 6 * 5120)] == [0, 0, 1]  # envs.STAGES: hold, land
+    none = override(cfg, ["curriculum.hold_fraction=0"])
+    assert curriculum.stage_at(none, 0) == 1 and float(curriculum.now(curriculum.values(none), 0)["hold"]) == 0.0
+
+
+@pytest.mark.parametrize("sets, message", [
+    (["curriculum.air_start_fraction_change=0.8"], "air_start_fraction_change: takes env.task.air_start_fraction to 1.1"),
+    (["curriculum.start_distance_change=2"], "curriculum.start_distance_change: takes env.task.start_distance to 3.5"),
+    (["curriculum.start_distance_change=-2"], "curriculum.start_distance_change: takes env.task.start_distance to -0.5"),
+    (["curriculum.hold_fraction=1.5"], "curriculum.hold_fraction: must be in"),
+])
+def test_bad_curriculum_names_the_key(sets, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(override(TrainConfig(), sets))
 
 
 def _save(ck, step, stage, landed, score):

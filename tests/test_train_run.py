@@ -219,7 +219,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     log = proc.stdout.read()
-    assert "compiling the training epoch (hold)" in log  # the phases are told apart
+    assert "compiling the training epoch" in log  # the phases are told apart
     assert not (out / "final.json").exists()
     for s in STEPS[:4]:  # the other process computed what this one did
         assert _same(_state(out, s), _state(out_a, s)), s
