@@ -6,8 +6,9 @@ steps (`curriculum.hold_fraction`), crossed with the share of air starts staying
 0.3 or falling from it to none over the land stage (`curriculum.air_start_fraction_change`). The
 member with 0 and 0 trains `make train`'s curriculum. Every curriculum value is traced per
 member, so the four share one compiled program (docs/sweep.md). Sized like `cpu.py` (32 worlds,
-unroll 10): 50 PPO training steps per member, a row of its learning curve every 10; about 15
-minutes on 2 cores.
+unroll 10): 50 PPO training steps per member, a row of its learning curve every 10. Sized for
+15 minutes on 2 cores: the earlier 82k-step sweep of this size took 906 s (docs/sweep.md), so
+64k leave room for the evaluation.
 """
 import dataclasses
 

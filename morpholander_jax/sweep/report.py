@@ -114,7 +114,8 @@ CURVES = (("episode/sum_reward", "training episode return"), ("episode/landing_e
 
 def curves(metrics: dict[str, pathlib.Path], labels: dict[str, str], out: pathlib.Path) -> pathlib.Path | None:
     """curves.png: the CURVES of every member (id -> its metrics.jsonl) against env steps, one
-    line per member labelled by its swept values; None without any rows."""
+    line per member labelled by its swept values, intervals without an ended episode left out;
+    None without any rows."""
     runs = {m: [json.loads(t) for t in p.read_text().splitlines() if t.strip()]
             for m, p in metrics.items() if p.is_file()}
     runs = {m: r for m, r in runs.items() if r}
@@ -123,7 +124,8 @@ def curves(metrics: dict[str, pathlib.Path], labels: dict[str, str], out: pathli
     fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.4), squeeze=False)
     for ax, (key, title) in zip(axes[0], CURVES):
         for m, rs in runs.items():
-            pts = [(r["step"], r[key]) for r in rs if r.get(key) is not None]
+            # an interval in which no episode ended has no episode metrics (its means read 0)
+            pts = [(r["step"], r[key]) for r in rs if r.get(key) is not None and r.get("episodes", 1) > 0]
             if pts:
                 ax.plot(*zip(*pts), marker=".", label=f"{m} {labels.get(m, '')}".strip())
         ax.set_xlabel("env steps")
