@@ -1,10 +1,14 @@
-"""`make train` on a CPU: the `even` scenario, sized to finish within 15 minutes on 2 cores.
+"""`make train` on a CPU: the scenario mix, sized to finish within 15 minutes on 2 cores.
+
+`mix` trains all three of the protocol's experiments in one batch (every third world rough and
+`uneven`, the flat ones `even` or `relocated` at each reset): on seed 0 it landed nearer the
+centre on `even` than training on `even` alone (docs/decisions.md).
 
 One curriculum stage (land; 30 % of its episodes start hovering near the pad,
 `env.task.air_start_fraction`). Every stage runs in one compiled program, so a hold stage
 would cost no compilation; `make sweep` compares hold stages and air-start schedules. Few
 worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training step
-takes 1280 of them (600 training steps in the run), which learned faster than larger batches
+takes 1280 of them (450 training steps in the run), which learned faster than larger batches
 (docs/decisions.md). The trainer shards the worlds over one XLA CPU device per core
 (`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES), 1.2-1.5e3 env steps/s on 2 cores.
 """
@@ -12,15 +16,15 @@ from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
 
 CONFIG = override(TrainConfig(), [
-    "env.task.scenario=even",
+    "env.task.scenario=mix",
     "curriculum.hold_fraction=0",
-    "ppo.num_timesteps=768000",
+    "ppo.num_timesteps=576000",
     "ppo.num_envs=32",
     "ppo.batch_size=32",
     "ppo.num_minibatches=4",
     "ppo.unroll_length=10",
     "ppo.num_updates_per_batch=4",
-    "ppo.num_evals=9",
+    "ppo.num_evals=7",
     "ppo.num_eval_envs=16",
     "ppo.learning_rate=1e-3",
 ])
