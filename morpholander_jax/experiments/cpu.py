@@ -8,7 +8,7 @@ One curriculum stage (land; 30 % of its episodes start hovering near the pad,
 `env.task.air_start_fraction`). Every stage runs in one compiled program, so a hold stage
 would cost no compilation; `make sweep` compares hold stages and air-start schedules. Few
 worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training step
-takes 1280 of them (450 training steps in the run), which learned faster than larger batches
+takes 1280 of them (300 training steps in the run), which learned faster than larger batches
 (docs/decisions.md). The trainer shards the worlds over one XLA CPU device per core
 (`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES), 1.2-1.5e3 env steps/s on 2 cores.
 """
@@ -18,13 +18,13 @@ from morpholander_jax.train.config import TrainConfig
 CONFIG = override(TrainConfig(), [
     "env.task.scenario=mix",
     "curriculum.hold_fraction=0",
-    "ppo.num_timesteps=576000",
+    "ppo.num_timesteps=384000",
     "ppo.num_envs=32",
     "ppo.batch_size=32",
     "ppo.num_minibatches=4",
     "ppo.unroll_length=10",
     "ppo.num_updates_per_batch=4",
-    "ppo.num_evals=7",
+    "ppo.num_evals=5",
     "ppo.num_eval_envs=16",
     "ppo.learning_rate=1e-3",
 ])
