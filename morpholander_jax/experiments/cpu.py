@@ -5,12 +5,13 @@
 centre on `even` than training on `even` alone (docs/decisions.md).
 
 One curriculum stage (land; 30 % of its episodes start hovering near the pad,
-`env.task.air_start_fraction`). Every stage runs in one compiled program, so a hold stage
+`env.task.air_start_fraction` of the `even` and `uneven` ones). Every stage runs in one compiled program, so a hold stage
 would cost no compilation; `make sweep` compares hold stages and air-start schedules. Few
 worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training step
 takes 1280 of them (300 training steps in the run), which learned faster than larger batches
 (docs/decisions.md). The trainer shards the worlds over one XLA CPU device per core
-(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES), 1.2-1.5e3 env steps/s on 2 cores.
+(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES): about 720 env steps/s on 2 cores for
+`mix` (the rough worlds' terrain contacts cost most), 1.2-1.5e3 for `even` alone.
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
