@@ -1,4 +1,4 @@
-# The shipped sweep_gpu experiment (D), stopped at END seconds; then each trained member's policy is
+# The shipped sweep_gpu experiment, stopped at END seconds; then each trained member's policy is
 # exported (about 10 s a member) and the sweep folder copied to $OUT/sweep. Members that finished
 # training are only evaluated when the sweep is rerun (elsewhere too).
 . scripts/gpu/common.sh
