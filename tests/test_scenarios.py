@@ -87,6 +87,39 @@ def test_air_starts_hover_near_the_pads_and_never_in_relocated():
     assert not np.any(np.asarray(hover))
 
 
+def test_layout_yaw_range_turns_the_whole_start_layout():
+    """task.layout_yaw_range: the leader, its pads and the followers' start line turn together
+    about the terrain centre (the geometry between them is unchanged: each follower keeps its
+    distance to its pad and to the leader, within the start jitters); 0 is the paper's layout."""
+    base = EnvConfig(task=TaskConfig(scenario="even", air_start_fraction=0.0))
+    turned = EnvConfig(task=TaskConfig(scenario="even", air_start_fraction=0.0, layout_yaw_range=np.pi))
+    team = Team(base.system)
+    pads = np.array([1, 0])
+    heights = jnp.zeros(team.hfield_shape)
+
+    def draw(cfg):
+        def one(key):
+            s = sample_start(cfg, team, pads, key, heights, EVEN)
+            landing = pads_at(team, s.leader_pose)[pads]
+            return (s.follower_pos, s.leader_xy, s.leader_yaw,
+                    jnp.linalg.norm((s.follower_pos - landing)[:, :2], axis=-1))
+        return [np.asarray(x) for x in jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(3), 256))]
+
+    pos0, leader0, yaw0, to_pad0 = draw(base)
+    pos1, leader1, yaw1, to_pad1 = draw(turned)
+    assert np.all(leader0[:, 0] < -0.6) and np.all(pos0[..., 0] > 0.6)  # the paper's: leader at -x, followers at +x
+    # by hand: leader 0.75 m on one side of the centre, the start line 0.75 m on the other, jitters 0.1 m each
+    np.testing.assert_allclose(np.linalg.norm(leader1, axis=-1), 0.75, atol=0.1 + 1e-6)
+    np.testing.assert_allclose(np.linalg.norm(pos1[..., :2] - leader1[:, None], axis=-1),
+                               np.linalg.norm(pos0[..., :2] - leader0[:, None], axis=-1), atol=0.4)
+    assert abs(np.mean(to_pad1) - np.mean(to_pad0)) < 0.02  # the same approach lengths on average
+    direction = np.arctan2(leader1[:, 1], leader1[:, 0])  # the leader's side of the centre, all around
+    assert np.histogram(direction, bins=4, range=(-np.pi, np.pi))[0].min() > 40
+    # the leader's yaw turns with its side of the centre, so its pads still face the start line
+    offset = np.angle(np.exp(1j * (yaw1 - (direction - np.pi))))
+    assert np.all(np.abs(offset) <= base.task.leader_yaw_range + 0.2)
+
+
 def test_touchdown_radius_narrows_the_landing_rule():
     """task.touchdown_radius: resting counts (motors off, landed) only that near the pad's centre;
     0 or more than the pad's half width is the whole pad."""

@@ -102,27 +102,30 @@ def test_plan_splits_intervals_epochs_and_steps():
 def test_curriculum_stage_and_growth_by_env_step():
     """Hand values: 20 training steps of 5120 env steps (102400), hold_fraction 0.25 -> hold for
     the first 5 steps (25600 env steps); over the land stage (76800 env steps) air starts fall
-    from 0.5 by 0.4 and the start distance grows from 1.0 by 0.5."""
+    from 0.5 by 0.4 and the start distance grows from 1.0 by 0.5; the layout turns within 1.5 rad
+    in training and not in an evaluation."""
     cfg = override(TrainConfig(), ["ppo.num_timesteps=100000", "ppo.num_evals=6", "curriculum.hold_fraction=0.25",
                                    "ppo.batch_size=64", "ppo.num_minibatches=4", "ppo.unroll_length=20",
                                    "ppo.num_envs=64", "env.task.air_start_fraction=0.5",
                                    "curriculum.air_start_fraction_change=-0.4", "env.task.start_distance=1.0",
-                                   "curriculum.start_distance_change=0.5", "env.task.hold_radius=0.2"])
+                                   "curriculum.start_distance_change=0.5", "env.task.hold_radius=0.2",
+                                   "env.task.layout_yaw_range=1.5"])
     assert curriculum.hold_steps(cfg) == 25600
     v = curriculum.values(cfg)
 
     def at(step, fn=curriculum.now, *args):
         return {k: float(x) for k, x in fn(v, step, *args).items()}
 
-    assert at(0) == pytest.approx({"hold": 1.0, "air_start_fraction": 0.5, "start_distance": 1.0, "hold_radius": 0.2})
+    assert at(0) == pytest.approx({"hold": 1.0, "air_start_fraction": 0.5, "start_distance": 1.0, "hold_radius": 0.2,
+                                   "layout_yaw_range": 1.5})
     assert at(4 * 5120)["hold"] == 1.0 and at(5 * 5120)["hold"] == 0.0  # the 6th step is the first to land
     assert at(25600 + 38400) == pytest.approx({"hold": 0.0, "air_start_fraction": 0.3, "start_distance": 1.25,
-                                               "hold_radius": 0.2})  # half way through the land stage
+                                               "hold_radius": 0.2, "layout_yaw_range": 1.5})  # half way
     assert at(102400) == pytest.approx({"hold": 0.0, "air_start_fraction": 0.1, "start_distance": 1.5,
-                                        "hold_radius": 0.2})
-    # an evaluation: the last training step's stage and geometry, no air starts
+                                        "hold_radius": 0.2, "layout_yaw_range": 1.5})
+    # an evaluation: the last training step's stage and geometry, no air starts, the paper's layout
     assert at(5 * 5120, curriculum.evaluated, 5120) == pytest.approx(
-        {"hold": 1.0, "air_start_fraction": 0.0, "start_distance": 1.0, "hold_radius": 0.2})
+        {"hold": 1.0, "air_start_fraction": 0.0, "start_distance": 1.0, "hold_radius": 0.2, "layout_yaw_range": 0.0})
     assert at(0, curriculum.evaluated, 5120)["hold"] == 1.0 and at(6 * 5120, curriculum.evaluated, 5120)["hold"] == 0.0
     assert [curriculum.stage_at(cfg, s) for s in (0, 5 * 5120, 6 * 5120)] == [0, 0, 1]  # envs.STAGES: hold, land
     none = override(cfg, ["curriculum.hold_fraction=0"])

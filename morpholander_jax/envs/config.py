@@ -43,6 +43,10 @@ class TaskConfig:
     cross: bool = True  # follower i lands on pad (i + 1) % 2: the paths cross
     leader_jitter: float = 0.1  # m, uniform radius of the leader's start around the origin
     leader_yaw_range: float = math.pi / 6  # rad, uniform +-
+    # rad, uniform +-: the whole start layout (leader, start line, hover points, relocation) turned
+    # about the terrain centre, so that no approach direction is preferred. Training only: the
+    # protocol and the training evaluations use the paper's layout (0).
+    layout_yaw_range: float = 0.0
     hover_height: float = 0.3  # m above the landing point
     hold_radius: float = 0.3  # m, stage-1 start radius around the hover point
     air_start_fraction: float = 0.3  # share of stage-2 even / uneven episodes that start hovering as in stage 1
@@ -71,7 +75,7 @@ class TaskConfig:
         require(self.action_max > 0, "action_max", f"must be > 0, got {self.action_max}")
         for name in ("start_distance", "start_separation", "start_jitter", "leader_jitter", "hover_height",
                      "hold_radius", "relocate_distance", "relocate_at", "relocate_s", "relocate_lift",
-                     "descend_after", "leader_yaw_range", "touchdown_radius"):
+                     "descend_after", "leader_yaw_range", "layout_yaw_range", "touchdown_radius"):
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         for name in ("land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
                      "bounds_xy", "bounds_z"):

@@ -28,13 +28,14 @@ EVEN, UNEVEN, RELOCATED = (SCENARIO_ID[n] for n in ("even", "uneven", "relocated
 
 
 # name -> [] float: hold (1.0 while the episode is curriculum stage 1, `hold`), and the task values of that name
-CURRICULUM = ("hold", "air_start_fraction", "start_distance", "hold_radius")
+CURRICULUM = ("hold", "air_start_fraction", "start_distance", "hold_radius", "layout_yaw_range")
 
 
 def curriculum_of(task) -> dict[str, float]:
     """The config's start curriculum (TaskConfig): CURRICULUM -> number."""
     return {"hold": float(task.stage == "hold"), "air_start_fraction": task.air_start_fraction,
-            "start_distance": task.start_distance, "hold_radius": task.hold_radius}
+            "start_distance": task.start_distance, "hold_radius": task.hold_radius,
+            "layout_yaw_range": task.layout_yaw_range}
 
 
 def rough_worlds(cfg: EnvConfig, n_worlds: int) -> np.ndarray:
@@ -120,10 +121,15 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     F = len(assigned_pad)
     k_leader, k_yaw, k_fol, k_fyaw, k_goal, k_air = jax.random.split(key, 6)
     # The leader and the followers' start line sit either side of the terrain centre, so that both
-    # have start_distance / 2 of margin to the terrain edge.
+    # have start_distance / 2 of margin to the terrain edge; the layout turns about that centre by
+    # `turn` (its own key, folded in, so that layout_yaw_range 0 draws the same starts as before).
+    turn = jnp.asarray(now["layout_yaw_range"], jnp.float32) * jax.random.uniform(
+        jax.random.fold_in(key, 7), (), minval=-1.0, maxval=1.0)
+    c, s = jnp.cos(turn), jnp.sin(turn)
+    rot2 = jnp.array([[c, -s], [s, c]])
     half = 0.5 * jnp.asarray(now["start_distance"], jnp.float32)
-    leader_xy = jnp.stack([-half, 0.0]) + _disc(k_leader, task.leader_jitter)
-    leader_yaw = jax.random.uniform(k_yaw, (), minval=-task.leader_yaw_range, maxval=task.leader_yaw_range)
+    leader_xy = rot2 @ jnp.stack([-half, 0.0]) + _disc(k_leader, task.leader_jitter)
+    leader_yaw = turn + jax.random.uniform(k_yaw, (), minval=-task.leader_yaw_range, maxval=task.leader_yaw_range)
     pose = jnp.concatenate([leader_xy, team.standing_height(heights, leader_xy, leader_yaw)[None], leader_yaw[None]])
     landing = pads_at(team, pose)[assigned_pad] + jnp.array([0.0, 0.0, team.hull_half_height])  # [F, 3]
     follower_yaw = jax.random.uniform(k_fyaw, (F,), minval=-math.pi / 6, maxval=math.pi / 6)
@@ -132,7 +138,7 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
     nominal = jnp.stack([jnp.full(F, half), jnp.asarray(side, jnp.float32), jnp.zeros(F)], axis=-1)
     jitter = jnp.concatenate([_disc(k_fol, task.start_jitter, (F,)), jnp.zeros((F, 1))], axis=-1)
-    on_ground = nominal + jitter
+    on_ground = jnp.concatenate([nominal[:, :2] @ rot2.T, nominal[:, 2:]], axis=-1) + jitter
     on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
     follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
     # land stage: a share of even / uneven episodes starts hovering near the pads instead of on the ground

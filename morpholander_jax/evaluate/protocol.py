@@ -46,12 +46,12 @@ class Protocol:
 
 
 def experiment_config(policy: NumpyPolicy, protocol: Protocol, name: str) -> EnvConfig:
-    """The policy's training env with the experiment's scenario, the landing stage (every episode
-    from the scenario's own start: no air starts) and overrides."""
+    """The policy's training env with overrides, the experiment's scenario and the landing stage
+    (every episode from the scenario's own start: no air starts, the paper's layout, not turned)."""
     base = from_dict(EnvConfig, policy.header["env_config"]) if "env_config" in policy.header else EnvConfig()
     base = override(base, protocol.overrides)
     cfg = dataclasses.replace(base, task=dataclasses.replace(base.task, scenario=name, stage="land",
-                                                             air_start_fraction=0.0))
+                                                             air_start_fraction=0.0, layout_yaw_range=0.0))
     validate(cfg)
     return cfg
 

@@ -139,7 +139,8 @@ BATCHED_PPO_KEYS = ("learning_rate", "desired_kl", "entropy_cost", "discounting"
 # the start curriculum: the stage boundary, and the start geometry at the land stage's start and its change
 BATCHED_CURRICULUM_KEYS = ("curriculum.hold_fraction", "env.task.air_start_fraction",
                            "curriculum.air_start_fraction_change", "env.task.start_distance",
-                           "curriculum.start_distance_change", "env.task.hold_radius")
+                           "curriculum.start_distance_change", "env.task.hold_radius",
+                           "env.task.layout_yaw_range")
 BATCHED_KEYS = (("seed",) + tuple(f"ppo.{k}" for k in BATCHED_PPO_KEYS)
                 + tuple(f"env.reward.{w}" for w in REWARD_WEIGHTS) + BATCHED_CURRICULUM_KEYS)
 # Keys that shape the program (a sweep's members differing there train one group after another):

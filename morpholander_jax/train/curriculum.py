@@ -12,7 +12,8 @@ which the state carries (a resume needs nothing more), as `ppo.learning_rate_sch
 - Growth: over the land stage, env.task.air_start_fraction and env.task.start_distance move
   linearly from their configured values (at its start) by curriculum.*_change (at its end).
 - An evaluation after the step that ended at `env_steps` is in that step's stage and geometry
-  (`evaluated`); the first, at step 0, in the first step's. It never starts in the air.
+  (`evaluated`); the first, at step 0, in the first step's. It never starts in the air, and
+  its layout is the paper's (env.task.layout_yaw_range is a training randomization).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.plan import plan, total_env_steps
 
 KEYS = ("hold_steps", "total_steps", "air_start_fraction", "air_start_fraction_change", "start_distance",
-        "start_distance_change", "hold_radius")
+        "start_distance_change", "hold_radius", "layout_yaw_range")
 
 
 def hold_steps(cfg: TrainConfig) -> int:
@@ -38,7 +39,7 @@ def values(cfg: TrainConfig) -> dict[str, float]:
     return {"hold_steps": float(hold_steps(cfg)), "total_steps": float(total_env_steps(cfg, plan(cfg))),
             "air_start_fraction": task.air_start_fraction, "air_start_fraction_change": c.air_start_fraction_change,
             "start_distance": task.start_distance, "start_distance_change": c.start_distance_change,
-            "hold_radius": task.hold_radius}
+            "hold_radius": task.hold_radius, "layout_yaw_range": task.layout_yaw_range}
 
 
 def now(v: dict, env_steps) -> dict:
@@ -49,14 +50,16 @@ def now(v: dict, env_steps) -> dict:
     return {"hold": (e < v["hold_steps"]).astype(jnp.float32),
             "air_start_fraction": v["air_start_fraction"] + v["air_start_fraction_change"] * land,
             "start_distance": v["start_distance"] + v["start_distance_change"] * land,
-            "hold_radius": jnp.asarray(v["hold_radius"], jnp.float32)}
+            "hold_radius": jnp.asarray(v["hold_radius"], jnp.float32),
+            "layout_yaw_range": jnp.asarray(v["layout_yaw_range"], jnp.float32)}
 
 
 def evaluated(v: dict, env_steps, per_step: int) -> dict:
     """`now` for an evaluation of the learner at `env_steps`, per_step env steps per training
-    step: the last step's stage and geometry, no air starts."""
+    step: the last step's stage and geometry, no air starts, the paper's layout (not turned)."""
     e = jnp.maximum(jnp.asarray(env_steps, jnp.float32) - per_step, 0.0)
-    return dict(now(v, e), air_start_fraction=jnp.zeros((), jnp.float32))
+    zero = jnp.zeros((), jnp.float32)
+    return dict(now(v, e), air_start_fraction=zero, layout_yaw_range=zero)
 
 
 def stage_at(cfg: TrainConfig, env_steps: int) -> int:

@@ -3,10 +3,12 @@
 # then each exported (every kept checkpoint as policy_<env steps>.npz, the best as policy.npz)
 # and evaluated with the paper's protocol (all three experiments, 16 trials, no videos).
 #   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=morpholander_jax/experiments/gpu.py \
-#     END=580 EVAL_S=150 bash scripts/gpu/variants.sh
+#     END=580 EVAL_S=180 PACK=1 bash scripts/gpu/variants.sh
+# (EVAL_S: two variants' exports of ten checkpoints and protocol evaluations took 136 s on one H100)
 # Training stops EVAL_S seconds before END; each variant's folder is copied to $OUT/<name>/
 # without its checkpoints (PACK=1: all of them in $OUT/results.tgz). RESUME=1 continues each
-# variant's run from its newest checkpoint (a later call on the same warm machine).
+# variant's run from its newest checkpoint with its saved config (a later call on the same warm
+# machine; only the names of VARIANTS are read then).
 . scripts/gpu/common.sh
 CONFIG=${CONFIG:-morpholander_jax/experiments/gpu.py}
 EVAL_S=${EVAL_S:-150}
@@ -16,8 +18,12 @@ export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $n, 3))")
 pids=()
 for v in "${variants[@]}"; do
   name=${v%%:*}; sets=${v#*:}
-  args="--config $CONFIG --out runs/variants/$name${RESUME:+ --resume}"
-  for s in $sets; do args="$args --set $s"; done
+  if [ -n "${RESUME:-}" ]; then
+    args="--resume runs/variants/$name"  # the run's saved config: no --config, no --set
+  else
+    args="--config $CONFIG --out runs/variants/$name"
+    for s in $sets; do args="$args --set $s"; done
+  fi
   stamp "$name: train $args"
   END=$(( END - EVAL_S )) bounded "$PY" -m morpholander_jax train $args --no-progress > "$OUT/train-$name.log" 2>&1 &
   pids+=($!)
@@ -36,7 +42,10 @@ for v in "${variants[@]}"; do
 done
 for p in "${pids[@]}"; do wait "$p"; done
 stamp "evaluated"
-mkdir -p "$OUT/variants" && cp -r runs/variants/. "$OUT/variants/"
+mkdir -p "$OUT/variants"
+for v in "${variants[@]}"; do
+  (cd runs/variants && tar cf - --exclude=checkpoints --exclude=tensorboard "${v%%:*}") | tar xf - -C "$OUT/variants"
+done
 for v in "${variants[@]}"; do
   name=${v%%:*}
   { echo "## $name: ${v#*:}"; python3 scripts/gpu/curve.py "runs/variants/$name/metrics.jsonl"
