@@ -194,6 +194,13 @@ def test_reward_terms_by_hand():
     np.testing.assert_allclose(terms["approach"], 3.0 * 0.02 / 0.02, rtol=1e-5)  # 2 cm closer in 20 ms: 1 m/s
     capped = reward_terms(weights_of(cfg), dataclasses.replace(cfg, approach_speed=0.4), _inputs())
     np.testing.assert_allclose(capped["approach"], 3.0 * 0.4, rtol=1e-5)  # 1 m/s pays as 0.4 m/s
+    # approach_time 2 s: the first follower, 52 cm off before the step, is paid up to 0.26 m/s of
+    # its 1 m/s; the second (3 cm, not closing) still earns 0
+    timed = reward_terms(weights_of(cfg), dataclasses.replace(cfg, approach_time=2.0), _inputs())
+    np.testing.assert_allclose(timed["approach"], 3.0 * 0.52 / 2.0, rtol=1e-5)
+    # 0.4 s from 52 cm allows 1.3 m/s: the 1 m/s is paid whole
+    loose = reward_terms(weights_of(cfg), dataclasses.replace(cfg, approach_time=0.4), _inputs())
+    np.testing.assert_allclose(loose["approach"], 3.0 * 1.0, rtol=1e-5)
     np.testing.assert_allclose(terms["precision"], 4.0 * (np.exp(-50.0) + np.exp(-3.0)), rtol=1e-6)
     assert float(terms["landed"]) == 0.0 and float(terms["centred"]) == 0.0 and float(terms["crashed"]) == 0.0
     assert float(terms["separation"]) == 0.0  # 1 m apart, beyond separation_radius

@@ -89,7 +89,7 @@ class TaskConfig:
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
     """Weights of the reward's terms, each named like its term (envs/rewards.py), and their shapes
-    (radii, below_scale, approach_speed).
+    (radii, below_scale, approach_speed, approach_time).
 
     The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi [e_d < 5 cm] is `distance`,
     `velocity` (alpha), `acceleration` (beta), `effort` (gamma) and `proximity` (xi), with the
@@ -106,6 +106,9 @@ class RewardConfig:
     approach: float = 1.0  # per m/s of closing speed on the landing point
     below_scale: float = 3.0  # the approach term counts a height below the landing point this many times
     approach_speed: float = 0.5  # m/s, the closing speed beyond which the approach term pays no more
+    # s: near the landing point the paid closing speed is also capped at e_w / approach_time (its
+    # distance before the step over this time), so arriving fast pays no more than settling; 0: off
+    approach_time: float = 0.0
     precision: float = 0.5  # peak of exp(-e_d / precision_radius) per step
     precision_radius: float = 0.01  # m, e-folding distance of the precision term
     landed: float = 20.0  # once per landing
@@ -124,9 +127,11 @@ class RewardConfig:
         require(self.separation_radius > 0, "separation_radius", "must be > 0")
         require(self.below_scale >= 1, "below_scale", f"must be >= 1, got {self.below_scale}")
         require(self.approach_speed > 0, "approach_speed", f"must be > 0, got {self.approach_speed}")
+        require(self.approach_time >= 0, "approach_time", f"must be >= 0, got {self.approach_time}")
 
 
-# The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed are not).
+# The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed,
+# approach_time are not).
 REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
                   "separation", "landed", "centred", "crashed")
 

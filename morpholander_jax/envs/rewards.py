@@ -6,10 +6,13 @@ Per follower, summed over the followers:
 - approach: the follower's closing speed on its landing point, (e_w before the step - e_w
   after) / policy dt, in m/s, where e_w is e_d with the height below the landing point counted
   `below_scale` times (below the pads are the leader's base and legs), capped at
-  `approach_speed`. Uncapped it is the difference of the potential -e_w / dt, whose episode sum
-  is fixed by where the follower starts and ends: it pays for getting there, not for how long
-  the flight takes, and an episode's end by itself (a crash, a time-out) earns nothing. The cap
-  leaves flying faster than approach_speed unpaid, so that the follower arrives no faster;
+  `approach_speed` and, where `approach_time` > 0, at e_w before the step / approach_time.
+  Uncapped it is the difference of the potential -e_w / dt, whose episode sum is fixed by where
+  the follower starts and ends: it pays for getting there, not for how long the flight takes,
+  and an episode's end by itself (a crash, a time-out) earns nothing. The cap leaves flying
+  faster than approach_speed unpaid, so that the follower arrives no faster; the distance cap
+  leaves closing faster than the remaining distance allows in approach_time unpaid, so that a
+  follower that sets down sliding earns no more than one that settles over the pad first;
 - precision: exp(-e_d / precision_radius) per step, steepest at the target;
 - landed: 1 once, at the step a follower lands;
 - centred: once, at the same step, max(0, 1 - its horizontal offset / centred_radius): every
@@ -76,17 +79,20 @@ def crowding(cfg: RewardConfig, pos: jax.Array) -> jax.Array:
 
 def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
     """Each term with its weight at 1, summed over followers: name -> []. Only the radii,
-    below_scale and approach_speed of `cfg` are read here."""
+    below_scale, approach_speed and approach_time of `cfg` are read here."""
     e_d = _norm(x.delta[:, 0:3])
     horizontal = _norm(x.delta[:, 0:2])
+    e_w_before = approach_distance(cfg, x.prev_delta)
+    cap = cfg.approach_speed
+    if cfg.approach_time > 0:
+        cap = jnp.minimum(cap, e_w_before / cfg.approach_time)
     per_step = {
         "distance": -e_d,
         "velocity": -_norm(x.delta[:, 3:6]),
         "acceleration": -_norm(x.delta[:, 6:9]),
         "effort": -_norm(x.action),
         "proximity": (e_d < cfg.proximity_radius).astype(e_d.dtype),
-        "approach": jnp.minimum((approach_distance(cfg, x.prev_delta) - approach_distance(cfg, x.delta[:, 0:3])) / x.dt,
-                                cfg.approach_speed),
+        "approach": jnp.minimum((e_w_before - approach_distance(cfg, x.delta[:, 0:3])) / x.dt, cap),
         "precision": jnp.exp(-e_d / cfg.precision_radius),
         "separation": -crowding(cfg, x.pos),
     }
