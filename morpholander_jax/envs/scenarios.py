@@ -103,11 +103,15 @@ def pad_offsets(team: Team) -> np.ndarray:
     return np.array(mj.site_pos[ix.pad_site])
 
 
+def yaw_matrix(yaw: jax.Array) -> jax.Array:
+    """[3, 3] rotation about the vertical by yaw [] (rad)."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def pads_at(team: Team, pose: jax.Array) -> jax.Array:
     """World pad centres [2, 3] of a level leader at pose [x, y, z, yaw]."""
-    c, s = jnp.cos(pose[3]), jnp.sin(pose[3])
-    rot = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return pose[:3] + pad_offsets(team) @ rot.T
+    return pose[:3] + pad_offsets(team) @ yaw_matrix(pose[3]).T
 
 
 def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.Array,
@@ -125,10 +129,9 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     # `turn` (its own key, folded in, so that layout_yaw_range 0 draws the same starts as before).
     turn = jnp.asarray(now["layout_yaw_range"], jnp.float32) * jax.random.uniform(
         jax.random.fold_in(key, 7), (), minval=-1.0, maxval=1.0)
-    c, s = jnp.cos(turn), jnp.sin(turn)
-    rot2 = jnp.array([[c, -s], [s, c]])
+    rot = yaw_matrix(turn)
     half = 0.5 * jnp.asarray(now["start_distance"], jnp.float32)
-    leader_xy = rot2 @ jnp.stack([-half, 0.0]) + _disc(k_leader, task.leader_jitter)
+    leader_xy = rot[:2, :2] @ jnp.stack([-half, 0.0]) + _disc(k_leader, task.leader_jitter)
     leader_yaw = turn + jax.random.uniform(k_yaw, (), minval=-task.leader_yaw_range, maxval=task.leader_yaw_range)
     pose = jnp.concatenate([leader_xy, team.standing_height(heights, leader_xy, leader_yaw)[None], leader_yaw[None]])
     landing = pads_at(team, pose)[assigned_pad] + jnp.array([0.0, 0.0, team.hull_half_height])  # [F, 3]
@@ -138,7 +141,7 @@ def sample_start(cfg: EnvConfig, team: Team, assigned_pad: np.ndarray, key: jax.
     side = (np.arange(F) % 2 * -2 + 1) * (np.arange(F) // 2 + 0.5) * task.start_separation  # +s/2, -s/2, ...
     nominal = jnp.stack([jnp.full(F, half), jnp.asarray(side, jnp.float32), jnp.zeros(F)], axis=-1)
     jitter = jnp.concatenate([_disc(k_fol, task.start_jitter, (F,)), jnp.zeros((F, 1))], axis=-1)
-    on_ground = jnp.concatenate([nominal[:, :2] @ rot2.T, nominal[:, 2:]], axis=-1) + jitter
+    on_ground = nominal @ rot.T + jitter
     on_pads = landing + jnp.array([0.0, 0.0, 0.001])  # relocated: carried on the pads
     follower_pos = jnp.where(scenario == RELOCATED, on_pads, on_ground)
     # land stage: a share of even / uneven episodes starts hovering near the pads instead of on the ground
