@@ -18,7 +18,7 @@ from morpholander_jax.train import curriculum
 from morpholander_jax.train.checkpoint import Checkpoints, parse_selection, rank
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.eval_summary import landing_score_cm, summarize
-from morpholander_jax.train.networks import make_team_networks, pooled_normalizer
+from morpholander_jax.train.networks import make_team_networks, mirror_as_one_mlp, mirror_signs, pooled_normalizer
 from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
 from morpholander_jax.train.ppo import adaptive_kl, linear_decay
 
@@ -79,6 +79,56 @@ def test_pooled_normalizer_by_hand():
     pooled = pooled_normalizer(stats, 2)
     np.testing.assert_allclose(pooled.mean, 2.0)  # (1 + 3) / 2
     np.testing.assert_allclose(pooled.std, np.sqrt((1 + 4) / 2 + 1.0), rtol=1e-6)  # + spread of the means
+
+
+def test_mirror_signs_by_hand():
+    np.testing.assert_array_equal(mirror_signs(""), [[1, 1, 1]])
+    np.testing.assert_array_equal(mirror_signs("x"), [[1, 1, 1], [-1, 1, 1]])
+    np.testing.assert_array_equal(mirror_signs("xy"), [[1, 1, 1], [-1, 1, 1], [1, -1, 1], [-1, -1, 1]])
+
+
+@pytest.mark.parametrize("mirror", ["x", "xy"])
+def test_mirrored_policy_flips_with_its_input_and_exports_as_one_mlp(mirror):
+    """Trained weights stand-in (random, output layer at brax's scale) and a normaliser whose mean
+    is not mirror-symmetric: the set-point of a mirrored input is the mirrored set-point, the std
+    the same; straight above the target (Delta s 0 along the mirrored axes) the push along them is
+    0; and the one wide MLP that export writes gives the same outputs through the numpy policy."""
+    from morpholander_jax.policy_numpy import NumpyPolicy
+    F = 2
+    obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
+    net = make_team_networks(F, (16, 8), (16,), mirror=mirror)(obs_size, F * 3, running_statistics.normalize)
+    params = net.policy_network.init(jax.random.PRNGKey(0))
+    stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
+    mean = jax.random.normal(jax.random.PRNGKey(2), (F * 9,))
+    std = 0.5 + jax.random.uniform(jax.random.PRNGKey(3), (F * 9,))
+    stats = stats.replace(mean=dict(stats.mean, state=mean), std=dict(stats.std, state=std))
+    s = jax.random.normal(jax.random.PRNGKey(1), (64, F * 9))
+    apply = lambda x: net.policy_network.apply(stats, params, {"state": x, "privileged_state": jnp.zeros((64, 36))})  # noqa: E731
+    out = apply(s)
+    for g in mirror_signs(mirror)[1:]:
+        mirrored = apply(s * jnp.tile(jnp.asarray(g, jnp.float32), 3 * F))
+        np.testing.assert_allclose(mirrored[:, :F * 3], out[:, :F * 3] * np.tile(g, F), atol=1e-5)
+        np.testing.assert_allclose(mirrored[:, F * 3:], out[:, F * 3:], atol=1e-5)
+    assert np.abs(out[:, :F * 3]).mean() > 1e-3  # not trivially zero
+    on_axis = s * jnp.tile(jnp.asarray([0.0 if a in mirror else 1.0 for a in "xyz"]), 3 * F)
+    for i, axis in enumerate("xy"):
+        if axis in mirror:
+            np.testing.assert_allclose(apply(on_axis)[:, i:F * 3:3], 0.0, atol=1e-6)
+
+    pooled = pooled_normalizer(stats, F)
+    m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
+    names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
+    mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
+    wide = mirror_as_one_mlp(mlp, m, sd, mirror)
+    assert [w.shape for w, _ in wide] == [(9, 16 * 2 ** len(mirror)), (16 * 2 ** len(mirror), 8 * 2 ** len(mirror)),
+                                          (8 * 2 ** len(mirror), 6)]
+    arrays = {"obs_mean": m, "obs_std": sd}
+    for i, (w, b) in enumerate(wide):
+        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
+    header = {"format": "morpholander-policy", "version": 1, "activation": "swish", "n_layers": len(wide),
+              "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
+    loc = NumpyPolicy(header, arrays).location(np.asarray(s).reshape(64, F, 9))
+    np.testing.assert_allclose(loc.reshape(64, F * 3), out[:, :F * 3], atol=1e-5)
 
 
 def test_plan_splits_intervals_epochs_and_steps():
@@ -228,6 +278,8 @@ def test_config_json_round_trip():
     ("env.task.scenario=moon", "env.task.scenario: must be one of"),
     ("env.task.policy_hz=7", "env.task.policy_hz: must divide"),
     ("ppo.learning_rate_schedule=cosine", "ppo.learning_rate_schedule: must be one of constant, linear, adaptive_kl"),
+    ("ppo.policy_mirror=z", "ppo.policy_mirror: must be distinct letters of 'xy'"),
+    ("ppo.policy_mirror=xx", "ppo.policy_mirror: must be distinct letters of 'xy'"),
 ])
 def test_bad_config_is_rejected(item, message):
     with pytest.raises(ConfigError, match=message):

@@ -11,6 +11,8 @@ import dataclasses
 from morpholander_jax.config import require
 from morpholander_jax.envs.config import REWARD_WEIGHTS, EnvConfig
 
+MIRROR_AXES = "xy"  # the horizontal axes a policy may be mirrored in (ppo.policy_mirror)
+
 
 LR_SCHEDULES = ("constant", "linear", "adaptive_kl")
 # brax's bounds for its adaptive KL learning rate (ppo.train's learning_rate_schedule_min/max_lr)
@@ -46,6 +48,9 @@ class PPOConfig:
     value_hidden: tuple[int, ...] = (256, 256)
     noise_scale: float = 0.5  # multiplies the policy's action std (1: brax's, about 0.69 at the start)
     policy_init_scale: float = 0.01  # multiplies the policy's output layer at initialisation (near 0: mean set-point 0)
+    # horizontal axes the policy is mirrored in ("" none, "x", "y", "xy"): its set-point flips with
+    # Delta s along them exactly (train/networks.py)
+    policy_mirror: str = ""
     max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):
@@ -63,6 +68,8 @@ class PPOConfig:
         require(self.max_devices_per_host >= 0, "max_devices_per_host", "must be >= 0")
         require(self.noise_scale > 0, "noise_scale", f"must be > 0, got {self.noise_scale}")
         require(self.policy_init_scale > 0, "policy_init_scale", f"must be > 0, got {self.policy_init_scale}")
+        require(set(self.policy_mirror) <= set(MIRROR_AXES) and len(set(self.policy_mirror)) == len(self.policy_mirror),
+                "policy_mirror", f"must be distinct letters of {MIRROR_AXES!r} (\"\" for none), got {self.policy_mirror!r}")
         require(all(h > 0 for h in self.policy_hidden + self.value_hidden), "policy_hidden",
                 "layer sizes must be > 0")
         require(self.batch_size * self.num_minibatches % self.num_envs == 0, "batch_size",

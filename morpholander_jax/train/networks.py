@@ -6,6 +6,18 @@ batch, so the same weights act on every follower and the exported network serves
 The observation normaliser brax keeps per element is pooled over followers before use (one
 mean and std per Delta s component), so that the shared policy also shares its input scaling.
 The critic sees obs['privileged_state'] with brax's standard value MLP.
+
+Mirrored policy (`mirror`, e.g. "x"): the task looks the same in a mirror that flips a
+horizontal world axis (the drones, their controller and the leader are symmetric, the terrain
+and the relocation are drawn symmetrically), but every training approach comes from +x, so a
+plain MLP learns a set-point that need not be zero right above the pad. With `mirror` the
+policy is the average over the mirror group G (each sign combination of the listed axes):
+loc(s) = mean_g g loc_mlp(g s) and scale(s) = mean_g scale_mlp(g s), so loc(g s) = g loc(s)
+exactly and a follower straight above its target gets no push along a mirrored axis. A mirror
+of y as well would force the two crossing followers onto mirror-image paths that meet, since
+each sees only its own Delta s; "x" keeps them free to pass. `mirror_as_one_mlp` writes the
+averaged network as one MLP |G| times as wide (block-diagonal), so exported policies keep the
+plain MLP format.
 """
 from __future__ import annotations
 
@@ -13,12 +25,60 @@ from typing import Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.training import distribution, networks, types
 from brax.training.agents.ppo.networks import PPONetworks
 from flax import linen
 
+from morpholander_jax.train.config import MIRROR_AXES
+
 OBS_PER_FOLLOWER = 9
 ACT_PER_FOLLOWER = 3
+
+
+def mirror_signs(mirror: str) -> np.ndarray:
+    """[G, 3] the action signs (x, y, z) of each element of the mirror group of `mirror` (a string
+    of MIRROR_AXES letters, "" for none), the identity first; an observation's signs are these
+    tiled over its position, velocity and acceleration: `np.tile(signs, 3)`."""
+    signs = [np.ones(ACT_PER_FOLLOWER)]
+    for axis in mirror:
+        flipped = [g.copy() for g in signs]
+        for g in flipped:
+            g[MIRROR_AXES.index(axis)] = -1.0
+        signs += flipped
+    return np.stack(signs)
+
+
+def mirror_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str) -> list:
+    """The mirrored policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs,
+    then 3 scales) under the normaliser (mean, std) [9], as one plain MLP on the same normalised
+    input: branch g reads g s normalised, (g s - mean) / std = g n + (g mean - mean) / std for
+    n = (s - mean) / std, so its first layer is the kernel's rows signed by g with that shift in
+    its bias; the hidden layers are block-diagonal; the last averages the branches' outputs
+    (locations signed back by g). Same activations; |G| times the hidden widths."""
+    signs = mirror_signs(mirror)
+    n_g = len(signs)
+    layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
+    if n_g == 1:
+        return layers
+    obs_signs = np.tile(signs, 3)  # [G, 9]
+    out_signs = np.concatenate([signs, np.ones_like(signs)], axis=1)  # [G, 6]: locs signed back, scales not
+    (w0, b0), last = layers[0], layers[-1]
+    branch_w = [g[:, None] * w0 for g in obs_signs]  # branch g's first layer on n
+    branch_b = [b0 + ((g * mean - mean) / std) @ w0 for g in obs_signs]
+    if len(layers) == 1:  # one linear layer: the average of the branches is one kernel
+        return [(sum(o * w for o, w in zip(out_signs, branch_w)) / n_g,
+                 sum(o * b for o, b in zip(out_signs, branch_b)) / n_g)]
+    out = [(np.concatenate(branch_w, axis=1), np.concatenate(branch_b))]
+    for w, b in layers[1:-1]:
+        block = np.zeros((n_g * w.shape[0], n_g * w.shape[1]))
+        for i in range(n_g):
+            block[i * w.shape[0]:(i + 1) * w.shape[0], i * w.shape[1]:(i + 1) * w.shape[1]] = w
+        out.append((block, np.tile(b, n_g)))
+    w, b = last
+    out.append((np.concatenate([w * o[None, :] for o in out_signs], axis=0) / n_g,
+                np.mean([o * b for o in out_signs], axis=0)))
+    return out
 
 
 def pool_stats(mean, std, n_followers: int):
@@ -40,12 +100,14 @@ def pooled_normalizer(params, n_followers: int):
 
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
                        value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0,
-                       init_scale: float = 1.0):
+                       init_scale: float = 1.0, mirror: str = ""):
     """A brax `network_factory` for the shared follower policy and a privileged critic.
     noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
     the tanh is about 0.69 x noise_scale). init_scale multiplies the policy's output layer at
     initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
-    and its std the same for every input."""
+    and its std the same for every input. mirror: the axes of the mirrored policy (module
+    docstring), "" for a plain MLP."""
+    signs = jnp.asarray(mirror_signs(mirror), jnp.float32)  # [G, 3]
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -58,12 +120,24 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
         mlp = networks.MLP(layer_sizes=list(policy_hidden) + [2 * ACT_PER_FOLLOWER], activation=activation,
                            kernel_init=jax.nn.initializers.lecun_uniform())
 
+        def follower_outputs(processor_params, policy_params, obs):
+            """[..., F, 6] loc 3, scale 3 per follower."""
+            norm = pooled_normalizer(processor_params, F)
+            state = obs["state"]
+            if len(signs) == 1:
+                x = preprocess_observations_fn(state, norm)
+                return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
+            obs_signs = jnp.tile(signs, (1, 3 * F))  # [G, F * 9]
+            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [G, ..., F * 9]
+            out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [G, ..., F, 6]
+            g = jnp.concatenate([signs, jnp.ones_like(signs)], axis=1)  # [G, 6]: locs signed back, scales not
+            g = g.reshape((len(signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
+            return jnp.mean(g * out, axis=0)
+
         def apply(processor_params, policy_params, obs):
-            x = preprocess_observations_fn(obs["state"], pooled_normalizer(processor_params, F))
-            x = x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER))
-            out = mlp.apply(policy_params, x)  # [..., F, 6]: loc 3, scale 3 per follower
-            loc = out[..., :ACT_PER_FOLLOWER].reshape(x.shape[:-2] + (-1,))
-            scale = out[..., ACT_PER_FOLLOWER:].reshape(x.shape[:-2] + (-1,))
+            out = follower_outputs(processor_params, policy_params, obs)
+            loc = out[..., :ACT_PER_FOLLOWER].reshape(out.shape[:-2] + (-1,))
+            scale = out[..., ACT_PER_FOLLOWER:].reshape(out.shape[:-2] + (-1,))
             return jnp.concatenate([loc, scale], axis=-1)  # brax's layout: all locs, then all scales
 
         def init(key):
