@@ -7,7 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from morpholander_jax.envs import EnvConfig, TaskConfig
-from morpholander_jax.envs.scenarios import EVEN, RELOCATED, collided, pads_at, sample_start, touching_leader, under_leader
+from morpholander_jax.envs.episode_end import collided, touching_leader, under_leader
+from morpholander_jax.envs.scenarios import EVEN, RELOCATED, pads_at, sample_start
 from morpholander_jax.system import Team
 
 
@@ -124,7 +125,7 @@ def test_touchdown_radius_narrows_the_landing_rule():
     """task.touchdown_radius: resting counts (motors off, landed) only that near the pad's centre;
     0 or more than the pad's half width is the whole pad."""
     from morpholander_jax.envs import LandingEnv
-    from morpholander_jax.envs.scenarios import resting
+    from morpholander_jax.envs.episode_end import resting
     whole = LandingEnv(EnvConfig())
     assert whole.touchdown_radius == whole.pad_half and 0.08 < whole.pad_half < 0.1
     assert LandingEnv(EnvConfig(task=TaskConfig(touchdown_radius=1.0))).touchdown_radius == whole.pad_half

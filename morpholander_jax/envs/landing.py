@@ -13,7 +13,7 @@ action [F * 3] in [-1, 1] (scaled by task.action_max), reward and done [].
 Episode ends: every follower landed or a crash (terminal), or the time limit, which brax's
 EpisodeWrapper marks as a truncation (the env itself never ends an episode on time, so the value
 there is bootstrapped). A follower's motors stop at its touchdown, the first step it rests on
-its pad within task.touchdown_radius of the centre (the landing rule of envs/scenarios.py), for
+its pad within task.touchdown_radius of the centre (the landing rule of envs/episode_end.py), for
 the rest of the episode, as a Crazyflie lands: it has landed once it has rested there for
 land_hold_s.
 
@@ -39,7 +39,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from morpholander_jax.config import validate
-from morpholander_jax.envs import scenarios
+from morpholander_jax.envs import episode_end, scenarios
 from morpholander_jax.envs.config import SCENARIOS, EnvConfig
 from morpholander_jax.envs.rewards import TERMS, RewardInputs, reward_terms, weights_of
 from morpholander_jax.sim import terrain
@@ -190,7 +190,7 @@ class LandingEnv(Env):
         """Metrics set only on an episode's last step (their episode sum is the final value)."""
         return ("landed_fraction", "success", "crash", "blowup", "landing_error_cm", "time_to_land_s", "landed_count",
                 "landed_shift_cm_total") + tuple(
-            f"crash/{c}" for c in scenarios.CRASH_CAUSES)
+            f"crash/{c}" for c in episode_end.CRASH_CAUSES)
 
     # --- step ------------------------------------------------------------------------------
     def _physics(self, model, ts: TeamState, tick, vel_sp, armed, glide_start, glide_goal, scenario):
@@ -229,7 +229,7 @@ class LandingEnv(Env):
         # Landing: the motors stop at the first step resting on the assigned pad (touchdown); landed
         # after resting there for land_hold_s.
         horiz = jnp.linalg.norm(s.pos[:, :2] - tp[:, :2], axis=-1)
-        resting = scenarios.resting(horiz, s.pos[:, 2] - tp[:, 2], jnp.linalg.norm(s.vel, axis=-1), hover,
+        resting = episode_end.resting(horiz, s.pos[:, 2] - tp[:, 2], jnp.linalg.norm(s.vel, axis=-1), hover,
                                     self.touchdown_radius, task.land_height, task.land_speed)
         rest_ticks = jnp.where(resting, info["rest_ticks"] + cfg.substeps, 0)
         hold_ticks = round(task.land_hold_s * cfg.system.physics_hz)
@@ -237,7 +237,7 @@ class LandingEnv(Env):
         landed = info["landed"] | (rest_ticks >= hold_ticks)
         landed_now = (landed & ~info["landed"]).astype(jnp.float32)
 
-        causes = scenarios.crash_causes(cfg, team, ts.data, s, heights)
+        causes = episode_end.crash_causes(cfg, team, ts.data, s, heights)
         crash = jnp.any(jnp.stack(list(causes.values()))) | ~ok
         done = jnp.all(landed) | crash  # the time limit is EpisodeWrapper's (a truncation)
         timeout = tick >= cfg.episode_steps * cfg.substeps

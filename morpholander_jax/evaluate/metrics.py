@@ -1,6 +1,6 @@
 """The paper's landing metrics from recorded trials (numpy).
 
-A follower is resting at a step by the env's landing rule (`envs.scenarios.resting`: within the
+A follower is resting at a step by the env's landing rule (`envs.episode_end.resting`: within the
 pad's half width of its assigned pad's centre horizontally, within land_height of the resting
 height, slower than land_speed, no hover asked). Its touchdown is the first step of the first run of resting
 steps lasting `rest_s`; the trial counts only steps before its first crash or blow-up.
@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from morpholander_jax.envs.scenarios import resting as landing_rule
+from morpholander_jax.envs.episode_end import resting as landing_rule
 from morpholander_jax.evaluate.trajectories import Trajectories
 
 
@@ -30,7 +30,7 @@ def live_mask(tr: Trajectories) -> np.ndarray:
 
 
 def resting(tr: Trajectories) -> np.ndarray:
-    """[W, T, F] bool: the env's landing rule (envs/scenarios.py) at each live step."""
+    """[W, T, F] bool: the env's landing rule (envs/episode_end.py) at each live step."""
     horiz = np.linalg.norm(tr.pos[..., :2] - tr.pad[..., :2], axis=-1)
     dz = tr.pos[..., 2] - (tr.pad[..., 2] + tr.rest_z)
     speed = np.linalg.norm(tr.vel, axis=-1)

@@ -47,7 +47,7 @@ from jax.sharding import PartitionSpec as P
 from morpholander_jax.config import get_path, set_path
 from morpholander_jax.envs import LandingEnv
 from morpholander_jax.envs.rewards import WEIGHTS
-from morpholander_jax.envs.scenarios import CRASH_CAUSES
+from morpholander_jax.envs.episode_end import CRASH_CAUSES
 from morpholander_jax.envs.randomization import randomization_fn
 from morpholander_jax.envs.wrappers import wrap_for_training
 from morpholander_jax.train import curriculum
