@@ -4,7 +4,7 @@
 # wheels (docs/training.md has the `pip download` line) that are installed first. Sets
 # PYTHONPATH, the XLA flags, `left` (seconds to the deadline END, counted from the job's start),
 # `bounded CMD...` (CMD stopped at END, SIGINT then SIGKILL), `set_args` (SETS as --set options),
-# `stamp` (a line in $OUT/job.txt) and `pack [FILE...]` (with PACK=1, $OUT's results as one
+# `stamp` (a line in $OUT/job.txt), `export_checkpoints RUN` and `pack [FILE...]` (with PACK=1, $OUT's results as one
 # results.tgz beside job.txt and copies of the FILEs named, paths under $OUT, for a job runner
 # that copies back only a few files). Results go to $OUT (default runs/gpu_job); give each job
 # of one command its own OUT folder.
@@ -23,16 +23,17 @@ left() { local s=$(( END - ($(date +%s) - T0) )); echo $(( s > 1 ? s : 1 )); }
 bounded() { timeout -s INT -k 15 "$(left)" "$@"; }
 set_args() { for s in ${SETS:-}; do printf -- ' --set %s' "$s"; done; }
 stamp() { echo "$* at $(( $(date +%s) - T0 )) s" >> "$OUT/job.txt"; }
-# export_all RUN: every kept checkpoint of RUN as RUN/policy_<env steps>.npz and the best as
-# RUN/policy.npz (numpy: readable, and evaluable, without this machine's orbax and jax)
-export_all() {
+# export_checkpoints RUN: every kept checkpoint of RUN as RUN/policy_<env steps>.npz (numpy:
+# readable, and evaluable, without this machine's orbax and jax) while the deadline leaves
+# time; each export is a process of about 10 s on a GPU image
+export_checkpoints() {
   local run=$1 c step
   for c in "$run"/checkpoints/*/; do
     step=$(basename "$c")
-    [[ "$step" =~ ^[0-9]+$ ]] && timeout 60 "$PY" -m morpholander_jax export --run "$run" --checkpoint "$step" \
+    [ "$(left)" -gt 15 ] || break
+    [[ "$step" =~ ^[0-9]+$ ]] && bounded "$PY" -m morpholander_jax export --run "$run" --checkpoint "$step" \
       --out "$run/policy_$step.npz" --no-onnx --no-c > /dev/null 2>&1
   done
-  timeout 60 "$PY" -m morpholander_jax export --run "$run" --out "$run/policy.npz" --no-onnx
 }
 pack() {
   [ "${PACK:-0}" = 1 ] || return 0

@@ -4,7 +4,8 @@
 # and evaluated with the paper's protocol (all three experiments, 16 trials, no videos).
 #   VARIANTS="base:env.reward.precision=0;prec:env.reward.precision=1" CONFIG=morpholander_jax/experiments/gpu.py \
 #     END=580 EVAL_S=180 PACK=1 bash scripts/gpu/variants.sh
-# (EVAL_S: two variants' exports of ten checkpoints and protocol evaluations took 136 s on one H100)
+# (EVAL_S: the best checkpoint's export and protocol evaluation of two variants at once take
+# 150-200 s on one H100 or H200; the other checkpoints are exported while time remains)
 # Training stops EVAL_S seconds before END; each variant's folder is copied to $OUT/<name>/
 # without its checkpoints (PACK=1: all of them in $OUT/results.tgz). RESUME=1 continues each
 # variant's run from its newest checkpoint with its saved config (a later call on the same warm
@@ -33,10 +34,12 @@ stamp "trained"
 pids=()
 for v in "${variants[@]}"; do
   name=${v%%:*}; run=runs/variants/$name
-  (
-    export_all "$run" > "$OUT/export-$name.log" 2>&1
+  (  # the best policy, its protocol, then the other checkpoints; PACK_S seconds stay for the packing
+    export END=$(( END - ${PACK_S:-20} ))
+    bounded "$PY" -m morpholander_jax export --run "$run" --out "$run/policy.npz" --no-onnx > "$OUT/export-$name.log" 2>&1
     bounded "$PY" -m morpholander_jax eval --policy "$run/policy.npz" --experiment all --trials 16 --no-video \
       --no-progress --out "$run/eval" > "$OUT/eval-$name.log" 2>&1
+    export_checkpoints "$run"
   ) &
   pids+=($!)
 done
