@@ -82,6 +82,14 @@ int main(void)
 """
 
 
+def write_policy_c(policy, path) -> tuple[pathlib.Path, pathlib.Path]:
+    """The policy's .c at `path` and its .h beside it, as `export` writes them: (c path, h path)."""
+    from morpholander_jax.export import c_source
+    c_path, h_path = c_source.c_paths(path)
+    c_source.write_c(*c_source.c_sources(policy, h_path.name), c_path, h_path)
+    return c_path, h_path
+
+
 def compile_c(sources: list[pathlib.Path], main: str, folder: pathlib.Path, name: str) -> pathlib.Path:
     """An executable of `sources` plus `main` (C text), built in `folder`; warnings fail it."""
     main_c = folder / f"{name}_main.c"

@@ -12,7 +12,7 @@ import pytest
 
 from morpholander_jax import policy_numpy
 from morpholander_jax.cli import main
-from morpholander_jax.evaluate.rollout import jax_policy
+from morpholander_jax.evaluate.rollout import architecture, policy_apply, policy_params
 from morpholander_jax.export import export_run
 from morpholander_jax.policy_numpy import NumpyPolicy, PolicyFileError
 from c_harness import needs_cc, policy_exe, run_policy
@@ -61,7 +61,7 @@ def test_header_records_source_and_layout(exported):
 def test_eval_jax_policy_matches_numpy(exported):
     policy = NumpyPolicy.load(exported[4])
     obs = _obs(16, seed=2)
-    mine = np.asarray(jax_policy(policy, F, env_action_max=0.5)(obs))
+    mine = np.asarray(policy_apply(architecture(policy), F, env_action_max=0.5)(policy_params(policy), obs))
     assert np.max(np.abs(mine * 0.5 - policy.act(obs.reshape(-1, F, 9)).reshape(16, -1))) < 1e-5
 
 

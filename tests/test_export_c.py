@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from c_harness import (CC, CFLAGS, delta_s_exe, follower_exe, needs_cc, packet_event, policy_exe, run_delta_s,
-                       run_follower, run_policy, tick_event)
+                       run_follower, run_policy, tick_event, write_policy_c)
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
 from morpholander_jax.export import c_source
 from morpholander_jax.policy_numpy import FORMAT, VERSION, NumpyPolicy
@@ -88,7 +88,7 @@ def swish(tmp_path_factory):
     """The trainer's architecture (9-64-64-6, swish) as policy.c / policy.h, compiled."""
     folder = tmp_path_factory.mktemp("swish")
     policy = random_policy()
-    c_path, _ = c_source.save_c(policy, folder / "policy.c")
+    c_path, _ = write_policy_c(policy, folder / "policy.c")
     return policy, c_path, policy_exe(c_path)
 
 
@@ -112,7 +112,7 @@ def test_c_policy_matches_numpy_on_random_and_recorded_delta_s(swish, recorded):
 ])
 def test_c_policy_matches_numpy_for_each_activation_and_shape(tmp_path, activation, sizes, action_max):
     policy = random_policy(activation, sizes, seed=len(sizes), action_max=action_max)
-    c_path, _ = c_source.save_c(policy, tmp_path / "policy.c")
+    c_path, _ = write_policy_c(policy, tmp_path / "policy.c")
     obs = random_delta_s(policy, 500, seed=3)
     got, ref = run_policy(policy_exe(c_path), obs), policy.act(obs)
     assert np.max(np.abs(got - ref)) <= 1e-5 * action_max
@@ -191,7 +191,7 @@ def test_c_sources_refuse_a_header_name_that_breaks_the_include():
     with pytest.raises(ValueError, match="must end in .h"):
         c_source.c_sources(random_policy(), 'evil".h')
     with pytest.raises(ValueError, match="must end in .c"):
-        c_source.save_c(random_policy(), "policy.txt")
+        c_source.c_paths("policy.txt")
 
 
 def test_app_delta_s_matches_the_env_on_recorded_states(recorded, tmp_path):
@@ -233,7 +233,7 @@ def test_app_follower_flies_the_env_delta_s_and_times_out(recorded, tmp_path):
     folder = tmp_path / "app"
     folder.mkdir()
     policy = random_policy(seed=4)
-    c_source.save_c(policy, folder / "policy.c")
+    write_policy_c(policy, folder / "policy.c")
     exe = follower_exe(folder / "policy.c", folder)
     w, f = 1, 0
     target, pos, vel = (recorded[k][:, w, f] for k in ("target", "pos", "vel"))

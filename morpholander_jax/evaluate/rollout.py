@@ -56,12 +56,6 @@ def policy_apply(arch: tuple, n_followers: int, env_action_max: float):
     return apply
 
 
-def jax_policy(policy: NumpyPolicy, n_followers: int, env_action_max: float):
-    """obs['state'] [W, F * 9] -> env action [W, F * 3], with `policy`'s weights."""
-    apply, params = policy_apply(architecture(policy), n_followers, env_action_max), policy_params(policy)
-    return lambda obs: apply(params, obs)
-
-
 @functools.lru_cache(maxsize=8)
 def _rollout(cfg: EnvConfig, arch: tuple, trials: int, seed: int, steps: int):
     """(env, held-out ids, reset key, jitted (params, keys) -> record) for one protocol setting,

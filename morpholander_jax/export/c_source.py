@@ -164,10 +164,3 @@ def write_c(c: str, h: str, path: pathlib.Path, header: pathlib.Path) -> None:
     for text, p in ((h, header), (c, path)):
         with atomic_write(p) as f:
             f.write(text.encode())
-
-
-def save_c(policy: NumpyPolicy, path: str | os.PathLike) -> tuple[pathlib.Path, pathlib.Path]:
-    """Generate `path` (.c) and the .h beside it, then write both: (c path, h path)."""
-    path, header = c_paths(path)
-    write_c(*c_sources(policy, header.name), path, header)
-    return path, header

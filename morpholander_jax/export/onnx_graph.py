@@ -67,8 +67,3 @@ def write_model(model, path: str | os.PathLike) -> pathlib.Path:
     with atomic_write(path) as f:
         f.write(model.SerializeToString())
     return path
-
-
-def save_onnx(policy: NumpyPolicy, path: str | os.PathLike) -> pathlib.Path:
-    """Build, check and write atomically."""
-    return write_model(build_model(policy), path)
