@@ -171,8 +171,8 @@ def _train(args) -> int:
     from morpholander_jax.config import from_dict
     from morpholander_jax.experiments import default_experiment, load_experiment
     from morpholander_jax.train.config import TrainConfig
-    from morpholander_jax.train.devices import check_devices, init_distributed
-    from morpholander_jax.train.plan import plan, total_env_steps
+    from morpholander_jax.train.plan import plan
+    from morpholander_jax.train.run import NotResumable, Stopped, check_run, train
 
     try:
         if args.resume is not None:
@@ -191,12 +191,10 @@ def _train(args) -> int:
                 return _fail("train", f"--out {out} already holds checkpoints; use --resume {out} or another --out")
         validate(cfg)
         plan(cfg)
-        init_distributed(cfg)
-        check_devices(cfg)
+        _, done = check_run(cfg, out, args.resume is not None)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         return _fail("train", exc)
-    from morpholander_jax.train.run import NotResumable, Stopped, finished_summary, train
-    if args.resume is not None and (done := finished_summary(out, total_env_steps(cfg, plan(cfg)))) is not None:
+    if done is not None:
         print(f"morpholander_jax train: {out} finished already at {done['env_steps']} env steps "
               "(final.json); nothing changed", file=sys.stderr)
         return 0

@@ -25,7 +25,8 @@ from morpholander_jax.envs.config import EnvConfig
 from morpholander_jax.envs.randomization import randomization_fn
 from morpholander_jax.envs.wrappers import wrap_for_training
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.interval import means, run_interval
+from morpholander_jax.train.loop import Position, drive
+from morpholander_jax.train.plan import eval_steps
 from morpholander_jax.train.ppo import Trainer, hyper_of
 
 
@@ -88,9 +89,10 @@ def bench_train(base: TrainConfig, worlds: int, train_steps: int = 5) -> dict:
     carry = trainer.start(0, trainer.init(hyper), hyper)
     trainer.prepare(0, carry, hyper, evaluate=False)
     compile_s = sum(s for (name, _, _), s in trainer.compile_s.items() if name == "epoch")
-    carry, _, _, first_s = run_interval(trainer, 0, carry, hyper)
-    carry, sums, epochs, second_s = run_interval(trainer, 0, carry, hyper)
-    metrics = means(sums, epochs)
+    timed = []  # (metrics, training seconds) of the plan's two intervals
+    drive(trainer, hyper, carry, 0, eval_steps(cfg, trainer.stages), Position(),
+          lambda stage, index, carry, metrics, seconds: timed.append((metrics, seconds)), evaluate=False)
+    (_, first_s), (metrics, second_s) = timed
     if not np.all(np.isfinite(metrics["training/total_loss"])):
         raise RuntimeError(f"non-finite loss in the {worlds}-world training benchmark")
     steps = trainer.stages[0].steps_per_eval * cfg.ppo.env_steps_per_training_step

@@ -31,8 +31,9 @@ from morpholander_jax.sweep import report
 from morpholander_jax.sweep.spec import SweepConfig, members
 from morpholander_jax.train.checkpoint import Checkpoints
 from morpholander_jax.train.curriculum import stage_at
-from morpholander_jax.train.interval import means, member, run_interval
-from morpholander_jax.train.plan import plan
+from morpholander_jax.train.interval import member
+from morpholander_jax.train.loop import Position, drive
+from morpholander_jax.train.plan import eval_steps, plan
 from morpholander_jax.train.plots import learning_curve
 from morpholander_jax.train.ppo import Trainer, env_steps, hyper_of, structure
 from morpholander_jax.train.run import trainer_for
@@ -72,26 +73,26 @@ def _train_group(trainer: Trainer, cfgs, dirs, bar) -> tuple:
     episodes and losses; no evaluation between epochs) -> (learner [K], wall_s, interval_s)."""
     logs = [open(d / "metrics.jsonl", "w") for d in dirs]
     t0 = time.time()
-    interval_s, steps = [], 0
+    interval_s = []
+    evals = eval_steps(cfgs[0], trainer.stages)
+
+    def interval_done(stage: int, index: int, carry, metrics: dict, seconds: float) -> None:
+        interval_s.append(round(seconds, 3))
+        steps = evals[index][1]
+        for k, f in enumerate(logs):
+            row = {"step": steps, "wall_s": round(time.time() - t0, 3),
+                   "stage": STAGES[stage_at(cfgs[k], steps)], **member(metrics, k)}
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+        bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
+
     try:
         hyper = trainer.put_hyper(hyper_of(cfgs))
-        ts = trainer.init(hyper)
-        for si, stage in enumerate(trainer.stages):
-            carry = trainer.start(si, ts, hyper)
-            trainer.prepare(si, carry, hyper, evaluate=False)
-            for _ in range(stage.evals):
-                carry, sums, epochs, seconds = run_interval(trainer, si, carry, hyper, lambda: bar.update(1))
-                metrics = means(sums, epochs)
-                interval_s.append(round(seconds, 3))
-                steps += stage.steps_per_eval * trainer.env_steps_per_training_step
-                for k, f in enumerate(logs):
-                    row = {"step": steps, "wall_s": round(time.time() - t0, 3),
-                           "stage": STAGES[stage_at(cfgs[k], steps)], **member(metrics, k)}
-                    f.write(json.dumps(row) + "\n")
-                    f.flush()
-                bar.set_postfix(return_=f"{float(np.mean(metrics['episode/sum_reward'])):.1f}")
-            ts = carry.train
-        ts = jax.block_until_ready(ts)
+        carry = trainer.start(0, trainer.init(hyper), hyper)
+        trainer.prepare(0, carry, hyper, evaluate=False)
+        carry, _, _, _ = drive(trainer, hyper, carry, 0, evals, Position(), interval_done,
+                               on_epoch=lambda stage: bar.update(1), evaluate=False)
+        ts = jax.block_until_ready(carry.train)
     finally:
         for f in logs:
             f.close()

@@ -40,8 +40,9 @@ from morpholander_jax.train.checkpoint import FORMAT, Checkpoints, Unreadable
 from morpholander_jax.train.orbax_reports import one_line
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.devices import check_devices, init_distributed, process_folder, replicated, worlds_sharded
-from morpholander_jax.train.interval import means, member, run_interval
+from morpholander_jax.train.interval import member
 from morpholander_jax.train.logger import RunLogger, keep_rows_until, read_metrics
+from morpholander_jax.train.loop import Position, drive
 from morpholander_jax.train.plan import Stage, eval_steps, plan, total_env_steps
 from morpholander_jax.train.plots import learning_curve
 from morpholander_jax.train.ppo import Carry, Trainer, env_steps, hyper_of, structure
@@ -269,43 +270,49 @@ def _train(run: _Run, resume: bool, progress: Progress, stop: StopRequests) -> N
         if stop():
             raise run.stopped(stop.signum)
         run.evaluate(stage, carry, progress, {}, save=not restored)
-    while run.done < len(run.evals):
-        next_stage, _ = run.evals[run.done]
-        if next_stage != stage:
-            stage = next_stage
-            carry = run.trainer.start(stage, carry.train, run.hyper)
-            run.trainer.prepare(stage, carry, run.hyper)
-        if stop():  # at a checkpoint
-            raise run.stopped(stop.signum)
-        per_epoch = run.stages[stage].steps_per_epoch * cfg.ppo.env_steps_per_training_step
-        start = run.epochs
-        carry, run.sums, run.epochs, seconds = run_interval(run.trainer, stage, carry, run.hyper,
-                                                            lambda: progress.advance(per_epoch),
-                                                            start=start, sums=run.sums, stop=stop)
+
+    def interval_done(stage: int, index: int, carry: Carry, metrics: dict, seconds: float) -> None:
         run.train_s += seconds
         run.interval_s += seconds
-        if run.epochs < run.stages[stage].epochs_per_eval:  # stopped between two epochs
-            if run.epochs > start:
-                run.checkpoint(stage, carry)
-            raise run.stopped(stop.signum)
-        training = member(means(run.sums, run.epochs), 0)
+        training = member(metrics, 0)
         training.update({"training/sps": run.stages[stage].steps_per_eval * cfg.ppo.env_steps_per_training_step
                          / run.interval_s, "training/walltime": run.train_s})
-        run.done, run.epochs, run.sums, run.interval_s = run.done + 1, 0, None, 0.0
+        run.done, run.epochs, run.sums, run.interval_s = index + 1, 0, None, 0.0
         run.evaluate(stage, carry, progress, training)
+
+    per_epoch = lambda stage: progress.advance(  # noqa: E731
+        run.stages[stage].steps_per_epoch * cfg.ppo.env_steps_per_training_step)
+    carry, stage, at, seconds = drive(run.trainer, run.hyper, carry, stage, run.evals,
+                                      Position(run.done, run.epochs, run.sums), interval_done, per_epoch, stop)
+    if at.done < len(run.evals):  # stopped: checkpointed where it is if it went on since the last one
+        run.train_s += seconds
+        run.interval_s += seconds
+        if at.epochs > run.epochs:
+            run.epochs, run.sums = at.epochs, at.sums
+            run.checkpoint(stage, carry)
+        raise run.stopped(stop.signum)
+
+
+def check_run(cfg: TrainConfig, out: pathlib.Path, resume: bool) -> tuple[pathlib.Path, dict | None]:
+    """What stops a run before any work, as ValueError naming it (the multi-host set-up, the
+    devices for the config's batch sizes) -> (this process's run folder, the final summary where
+    `resume` finds the run finished, else None). The first jax call of a run."""
+    init_distributed(cfg)
+    out = process_folder(pathlib.Path(out))
+    check_devices(cfg)
+    return out, finished_summary(out, total_env_steps(cfg, plan(cfg))) if resume else None
 
 
 def train(cfg: TrainConfig, out: pathlib.Path, resume: bool = False, show_progress: bool = True) -> dict:
     """Train (or continue) the run in `out`; returns the final summary (also final.json).
-    NotResumable: `resume` of checkpoints none of which restores; Stopped: SIGINT or SIGTERM;
-    OSError naming the file: a write failed (a full disk)."""
-    init_distributed(cfg)
-    out = process_folder(pathlib.Path(out))
-    check_devices(cfg)
-    total = total_env_steps(cfg, plan(cfg))
-    if resume and (summary := finished_summary(out, total)) is not None:
-        print(f"{out}: finished already ({total} env steps, final.json); nothing to do", file=sys.stderr)
+    ValueError: `check_run`'s; NotResumable: `resume` of checkpoints none of which restores;
+    Stopped: SIGINT or SIGTERM; OSError naming the file: a write failed (a full disk)."""
+    out, summary = check_run(cfg, out, resume)
+    if summary is not None:
+        print(f"{out}: finished already at {summary['env_steps']} env steps (final.json); nothing changed",
+              file=sys.stderr)
         return summary
+    total = total_env_steps(cfg, plan(cfg))
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         with atomic_write(out / "config.json") as f:
