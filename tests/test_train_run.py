@@ -27,6 +27,7 @@ from conftest import CACHE, cache_env
 from morpholander_jax import cli
 from morpholander_jax.config import override
 from morpholander_jax.policy_numpy import NumpyPolicy
+from morpholander_jax.train import loop as train_loop
 from morpholander_jax.train import run as train_run
 from morpholander_jax.train.checkpoint import Checkpoints, rank
 from morpholander_jax.train.config import TrainConfig
@@ -93,7 +94,7 @@ def run_a(tmp_path_factory):
         if event == "/jax/core/compile/backend_compile_duration":
             compiles.append((time.perf_counter(), fun_name, duration))
 
-    original = train_run.run_interval
+    original = train_loop.run_interval
 
     def timed(*args, **kwargs):
         result = original(*args, **kwargs)
@@ -101,11 +102,11 @@ def run_a(tmp_path_factory):
         return result
 
     jax.monitoring.register_event_duration_secs_listener(on_duration)
-    train_run.run_interval = timed
+    train_loop.run_interval = timed
     try:
         summary = train_run.train(CFG, out, show_progress=False)
     finally:
-        train_run.run_interval = original
+        train_loop.run_interval = original
         jax.monitoring.unregister_event_duration_listener(on_duration)
     return out, summary, compiles, intervals
 
@@ -513,13 +514,13 @@ def test_full_disk_while_writing_an_evaluation(run_a, small_disk, capfd, monkeyp
     one line naming the file, exit status 1, every earlier checkpoint restores."""
     out_a = run_a[0]
     out = _cut_back(out_a, small_disk / "b", len(STEPS) - 2)
-    original = train_run.run_interval
+    original = train_loop.run_interval
 
     def filling(*args, **kwargs):
         result = original(*args, **kwargs)
         _fill(small_disk)
         return result
-    monkeypatch.setattr(train_run, "run_interval", filling)
+    monkeypatch.setattr(train_loop, "run_interval", filling)
     capfd.readouterr()
     assert cli.main(["train", "--resume", str(out), "--no-progress"]) == 1
     err = capfd.readouterr().err.strip().splitlines()
