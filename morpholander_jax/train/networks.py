@@ -49,6 +49,12 @@ def mirror_signs(mirror: str) -> np.ndarray:
     return np.stack(signs)
 
 
+def output_signs(signs: np.ndarray) -> np.ndarray:
+    """[G, 6] the signs of the last layer's outputs per group element: locations signed back by
+    g, scales not. signs: `mirror_signs`."""
+    return np.concatenate([signs, np.ones_like(signs)], axis=1)
+
+
 def mirror_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str) -> list:
     """The mirrored policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs,
     then 3 scales) under the normaliser (mean, std) [9], as one plain MLP on the same normalised
@@ -62,7 +68,7 @@ def mirror_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: s
     if n_g == 1:
         return layers
     obs_signs = np.tile(signs, 3)  # [G, 9]
-    out_signs = np.concatenate([signs, np.ones_like(signs)], axis=1)  # [G, 6]: locs signed back, scales not
+    out_signs = output_signs(signs)
     (w0, b0), last = layers[0], layers[-1]
     branch_w = [g[:, None] * w0 for g in obs_signs]  # branch g's first layer on n
     branch_b = [b0 + ((g * mean - mean) / std) @ w0 for g in obs_signs]
@@ -108,6 +114,7 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
     and its std the same for every input. mirror: the axes of the mirrored policy (module
     docstring), "" for a plain MLP."""
     signs = jnp.asarray(mirror_signs(mirror), jnp.float32)  # [G, 3]
+    out_signs = jnp.asarray(output_signs(mirror_signs(mirror)), jnp.float32)  # [G, 6]
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -130,8 +137,7 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             obs_signs = jnp.tile(signs, (1, 3 * F))  # [G, F * 9]
             x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [G, ..., F * 9]
             out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [G, ..., F, 6]
-            g = jnp.concatenate([signs, jnp.ones_like(signs)], axis=1)  # [G, 6]: locs signed back, scales not
-            g = g.reshape((len(signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
+            g = out_signs.reshape((len(signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
             return jnp.mean(g * out, axis=0)
 
         def apply(processor_params, policy_params, obs):
