@@ -18,7 +18,8 @@ from morpholander_jax.train import curriculum
 from morpholander_jax.train.checkpoint import Checkpoints, parse_selection, rank
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.eval_summary import landing_score_cm, summarize
-from morpholander_jax.train.networks import make_team_networks, mirror_as_one_mlp, mirror_signs, pooled_normalizer
+from morpholander_jax.train.networks import (branches_as_one_mlp, make_team_networks, mirror_signs, policy_branches,
+                                             pooled_normalizer)
 from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
 from morpholander_jax.train.ppo import adaptive_kl, linear_decay
 
@@ -87,16 +88,29 @@ def test_mirror_signs_by_hand():
     np.testing.assert_array_equal(mirror_signs("xy"), [[1, 1, 1], [-1, 1, 1], [1, -1, 1], [-1, -1, 1]])
 
 
-@pytest.mark.parametrize("mirror", ["x", "xy"])
-def test_mirrored_policy_flips_with_its_input_and_exports_as_one_mlp(mirror):
+def test_policy_branches_by_hand():
+    a, w = policy_branches("x", anchor=True)
+    np.testing.assert_array_equal(a, [[1, 1, 1] * 3, [0, 0, 1] * 3, [-1, 1, 1] * 3, [0, 0, 1] * 3])
+    np.testing.assert_array_equal(w, [[0.5] * 6, [-0.5, -0.5, 0, 0, 0, 0],
+                                      [-0.5, 0.5, 0.5, 0.5, 0.5, 0.5], [0.5, -0.5, 0, 0, 0, 0]])
+    a, w = policy_branches()
+    np.testing.assert_array_equal(a, [[1] * 9])
+    np.testing.assert_array_equal(w, [[1] * 6])
+
+
+@pytest.mark.parametrize("mirror,anchor", [("x", False), ("xy", False), ("", True), ("x", True)])
+def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, anchor):
     """Trained weights stand-in (random, output layer at brax's scale) and a normaliser whose mean
-    is not mirror-symmetric: the set-point of a mirrored input is the mirrored set-point, the std
-    the same; straight above the target (Delta s 0 along the mirrored axes) the push along them is
-    0; and the one wide MLP that export writes gives the same outputs through the numpy policy."""
+    is neither mirror-symmetric nor 0: the set-point of a mirrored input is the mirrored
+    set-point, the std the same; straight above the target (Delta s 0 along the mirrored axes) the
+    push along them is 0; anchored, an input with no horizontal parts gets no horizontal push
+    (any height, vertical speed, std); and the one wide MLP that export writes gives the same
+    outputs through the numpy policy."""
     from morpholander_jax.policy_numpy import NumpyPolicy
     F = 2
     obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
-    net = make_team_networks(F, (16, 8), (16,), mirror=mirror)(obs_size, F * 3, running_statistics.normalize)
+    net = make_team_networks(F, (16, 8), (16,), mirror=mirror, anchor=anchor)(obs_size, F * 3,
+                                                                              running_statistics.normalize)
     params = net.policy_network.init(jax.random.PRNGKey(0))
     stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
     mean = jax.random.normal(jax.random.PRNGKey(2), (F * 9,))
@@ -114,14 +128,19 @@ def test_mirrored_policy_flips_with_its_input_and_exports_as_one_mlp(mirror):
     for i, axis in enumerate("xy"):
         if axis in mirror:
             np.testing.assert_allclose(apply(on_axis)[:, i:F * 3:3], 0.0, atol=1e-6)
+    vertical = apply(s * jnp.tile(jnp.asarray([0.0, 0.0, 1.0]), 3 * F))
+    if anchor:
+        np.testing.assert_allclose(vertical[:, 0:F * 3:3], 0.0, atol=1e-6)
+        np.testing.assert_allclose(vertical[:, 1:F * 3:3], 0.0, atol=1e-6)
+        assert np.abs(vertical[:, 2:F * 3:3]).mean() > 1e-3  # the vertical set-point is free
 
     pooled = pooled_normalizer(stats, F)
     m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
     names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
     mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
-    wide = mirror_as_one_mlp(mlp, m, sd, mirror)
-    assert [w.shape for w, _ in wide] == [(9, 16 * 2 ** len(mirror)), (16 * 2 ** len(mirror), 8 * 2 ** len(mirror)),
-                                          (8 * 2 ** len(mirror), 6)]
+    wide = branches_as_one_mlp(mlp, m, sd, mirror, anchor)
+    n_b = 2 ** len(mirror) * (2 if anchor else 1)
+    assert [w.shape for w, _ in wide] == [(9, 16 * n_b), (16 * n_b, 8 * n_b), (8 * n_b, 6)]
     arrays = {"obs_mean": m, "obs_std": sd}
     for i, (w, b) in enumerate(wide):
         arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
@@ -280,6 +299,7 @@ def test_config_json_round_trip():
     ("ppo.learning_rate_schedule=cosine", "ppo.learning_rate_schedule: must be one of constant, linear, adaptive_kl"),
     ("ppo.policy_mirror=z", "ppo.policy_mirror: must be distinct letters of 'xy'"),
     ("ppo.policy_mirror=xx", "ppo.policy_mirror: must be distinct letters of 'xy'"),
+    ("ppo.policy_anchor=2", "ppo.policy_anchor"),
 ])
 def test_bad_config_is_rejected(item, message):
     with pytest.raises(ConfigError, match=message):

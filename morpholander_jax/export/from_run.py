@@ -2,10 +2,11 @@
 
 The checkpoint holds the trainer's full state; the policy is `params.policy` (brax MLP layers
 `hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
-`train.networks.pool_stats` that training uses; a mirrored policy (`ppo.policy_mirror`) is
-written as the one wider MLP of `train.networks.mirror_as_one_mlp`. best and latest are the best and the newest
-checkpoint whose learner restores with the policy and normaliser shapes of the run's config;
-each one skipped is named on stderr.
+`train.networks.pool_stats` that training uses; a mirrored or anchored policy
+(`ppo.policy_mirror`, `ppo.policy_anchor`) is written as the one wider MLP of
+`train.networks.branches_as_one_mlp`. best and latest are the best and the newest checkpoint
+whose learner restores with the policy and normaliser shapes of the run's config; each one
+skipped is named on stderr.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from morpholander_jax.config import ConfigError, from_dict, to_dict
 from morpholander_jax.envs.landing import ACTION_LAYOUT, OBS_LAYOUT
 from morpholander_jax.train.checkpoint import Checkpoints, Unreadable
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.networks import ACT_PER_FOLLOWER, OBS_PER_FOLLOWER, mirror_as_one_mlp, pool_stats
+from morpholander_jax.train.networks import ACT_PER_FOLLOWER, OBS_PER_FOLLOWER, branches_as_one_mlp, pool_stats
 
 
 def load_run_config(run: pathlib.Path) -> TrainConfig:
@@ -76,8 +77,9 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
     else:
         mean, std = np.zeros(OBS_PER_FOLLOWER), np.ones(OBS_PER_FOLLOWER)
     mlp = [(np.asarray(layers[n]["kernel"]), np.asarray(layers[n]["bias"])) for n in names]
-    if cfg.ppo.policy_mirror:
-        mlp = mirror_as_one_mlp(mlp, np.asarray(mean, np.float64), np.asarray(std, np.float64), cfg.ppo.policy_mirror)
+    if cfg.ppo.policy_mirror or cfg.ppo.policy_anchor:
+        mlp = branches_as_one_mlp(mlp, np.asarray(mean, np.float64), np.asarray(std, np.float64),
+                                  cfg.ppo.policy_mirror, cfg.ppo.policy_anchor)
     arrays = {}
     for i, (w, b) in enumerate(mlp):
         arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
@@ -85,7 +87,8 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
     header = {
         "activation": "swish",
         "n_layers": len(names),
-        "mirror": cfg.ppo.policy_mirror,  # the layers are the mirrored policy written as one MLP
+        "mirror": cfg.ppo.policy_mirror,  # the layers are the mirrored / anchored policy written as one MLP
+        "anchor": cfg.ppo.policy_anchor,
         "obs_layout": list(OBS_LAYOUT),
         "action_layout": list(ACTION_LAYOUT),
         "action_max": float(cfg.env.task.action_max),

@@ -51,6 +51,9 @@ class PPOConfig:
     # horizontal axes the policy is mirrored in ("" none, "x", "y", "xy"): its set-point flips with
     # Delta s along them exactly (train/networks.py)
     policy_mirror: str = ""
+    # no horizontal set-point where the follower is horizontally on its target and still
+    # (train/networks.py)
+    policy_anchor: bool = False
     max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):

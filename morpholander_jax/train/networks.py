@@ -15,9 +15,18 @@ policy is the average over the mirror group G (each sign combination of the list
 loc(s) = mean_g g loc_mlp(g s) and scale(s) = mean_g scale_mlp(g s), so loc(g s) = g loc(s)
 exactly and a follower straight above its target gets no push along a mirrored axis. A mirror
 of y as well would force the two crossing followers onto mirror-image paths that meet, since
-each sees only its own Delta s; "x" keeps them free to pass. `mirror_as_one_mlp` writes the
+each sees only its own Delta s; "x" keeps them free to pass. `branches_as_one_mlp` writes the
 averaged network as one MLP |G| times as wide (block-diagonal), so exported policies keep the
 plain MLP format.
+
+Anchored policy (`anchor`): the horizontal set-point is the MLP's minus the MLP's at the same
+input with its horizontal parts (of position, velocity and acceleration) zeroed:
+loc_xy(s) = loc_mlp_xy(s) - loc_mlp_xy(P s). A follower horizontally on its target and at rest
+horizontally gets no horizontal push, at any height; elsewhere the policy is any MLP. A plain MLP
+trained from the paper's layout pushes 0.08-0.25 m/s toward +x right above its pad, which drifts
+`relocated` followers 3-9 cm as they descend (docs/training.md). Mirror and anchor compose: the
+policy is a sum over branches b of w_b * mlp(a_b s) (`policy_branches`), written as one MLP
+B times as wide.
 """
 from __future__ import annotations
 
@@ -49,41 +58,52 @@ def mirror_signs(mirror: str) -> np.ndarray:
     return np.stack(signs)
 
 
-def output_signs(signs: np.ndarray) -> np.ndarray:
-    """[G, 6] the signs of the last layer's outputs per group element: locations signed back by
-    g, scales not. signs: `mirror_signs`."""
-    return np.concatenate([signs, np.ones_like(signs)], axis=1)
+HORIZONTAL = np.array([0.0, 0.0, 1.0] * 3)  # [9] an observation's signs with its horizontal parts zeroed
 
 
-def mirror_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str) -> list:
-    """The mirrored policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs,
-    then 3 scales) under the normaliser (mean, std) [9], as one plain MLP on the same normalised
-    input: branch g reads g s normalised, (g s - mean) / std = g n + (g mean - mean) / std for
-    n = (s - mean) / std, so its first layer is the kernel's rows signed by g with that shift in
-    its bias; the hidden layers are block-diagonal; the last averages the branches' outputs
-    (locations signed back by g). Same activations; |G| times the hidden widths."""
-    signs = mirror_signs(mirror)
-    n_g = len(signs)
+def policy_branches(mirror: str = "", anchor: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The policy as a sum of branches, loc/scale = sum_b w_b * mlp(a_b * s): (a [B, 9], w [B, 6]).
+    Mirror (`mirror_signs`): one branch per group element g, a = g tiled over position, velocity
+    and acceleration, w = (g, 1, 1, 1) / |G| (locations signed back, scales not). Anchor: each
+    branch also subtracts its horizontal locations at the input with horizontal parts zeroed.
+    The plain MLP is the one branch (1, 1)."""
+    a, w = [], []
+    for g in mirror_signs(mirror):
+        a.append(np.tile(g, 3))
+        w.append(np.concatenate([g, np.ones(ACT_PER_FOLLOWER)]) / (2 ** len(mirror)))
+        if anchor:
+            a.append(np.tile(g, 3) * HORIZONTAL)
+            w.append(-w[-1] * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
+    return np.stack(a), np.stack(w)
+
+
+def branches_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str = "",
+                        anchor: bool = False) -> list:
+    """The policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs, then 3
+    scales) under the normaliser (mean, std) [9] with the branches of `policy_branches`, as one
+    plain MLP on the same normalised input: branch b reads a_b s normalised,
+    (a_b s - mean) / std = a_b n + (a_b mean - mean) / std for n = (s - mean) / std, so its first
+    layer is the kernel's rows times a_b with that shift in its bias; the hidden layers are
+    block-diagonal; the last sums the branches' outputs weighted by w_b. Same activations; B
+    times the hidden widths."""
+    a, wts = policy_branches(mirror, anchor)
+    n_b = len(a)
     layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
-    if n_g == 1:
+    if n_b == 1:
         return layers
-    obs_signs = np.tile(signs, 3)  # [G, 9]
-    out_signs = output_signs(signs)
     (w0, b0), last = layers[0], layers[-1]
-    branch_w = [g[:, None] * w0 for g in obs_signs]  # branch g's first layer on n
-    branch_b = [b0 + ((g * mean - mean) / std) @ w0 for g in obs_signs]
-    if len(layers) == 1:  # one linear layer: the average of the branches is one kernel
-        return [(sum(o * w for o, w in zip(out_signs, branch_w)) / n_g,
-                 sum(o * b for o, b in zip(out_signs, branch_b)) / n_g)]
+    branch_w = [g[:, None] * w0 for g in a]  # branch b's first layer on n
+    branch_b = [b0 + ((g * mean - mean) / std) @ w0 for g in a]
+    if len(layers) == 1:  # one linear layer: the weighted sum of the branches is one kernel
+        return [(sum(o * w for o, w in zip(wts, branch_w)), sum(o * b for o, b in zip(wts, branch_b)))]
     out = [(np.concatenate(branch_w, axis=1), np.concatenate(branch_b))]
     for w, b in layers[1:-1]:
-        block = np.zeros((n_g * w.shape[0], n_g * w.shape[1]))
-        for i in range(n_g):
+        block = np.zeros((n_b * w.shape[0], n_b * w.shape[1]))
+        for i in range(n_b):
             block[i * w.shape[0]:(i + 1) * w.shape[0], i * w.shape[1]:(i + 1) * w.shape[1]] = w
-        out.append((block, np.tile(b, n_g)))
+        out.append((block, np.tile(b, n_b)))
     w, b = last
-    out.append((np.concatenate([w * o[None, :] for o in out_signs], axis=0) / n_g,
-                np.mean([o * b for o in out_signs], axis=0)))
+    out.append((np.concatenate([w * o[None, :] for o in wts], axis=0), np.sum([o * b for o in wts], axis=0)))
     return out
 
 
@@ -106,15 +126,14 @@ def pooled_normalizer(params, n_followers: int):
 
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
                        value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0,
-                       init_scale: float = 1.0, mirror: str = ""):
+                       init_scale: float = 1.0, mirror: str = "", anchor: bool = False):
     """A brax `network_factory` for the shared follower policy and a privileged critic.
     noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
     the tanh is about 0.69 x noise_scale). init_scale multiplies the policy's output layer at
     initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
-    and its std the same for every input. mirror: the axes of the mirrored policy (module
-    docstring), "" for a plain MLP."""
-    signs = jnp.asarray(mirror_signs(mirror), jnp.float32)  # [G, 3]
-    out_signs = jnp.asarray(output_signs(mirror_signs(mirror)), jnp.float32)  # [G, 6]
+    and its std the same for every input. mirror: the axes of the mirrored policy, anchor: the
+    anchored policy (module docstring); "" and False: a plain MLP."""
+    in_signs, out_weights = (jnp.asarray(v, jnp.float32) for v in policy_branches(mirror, anchor))  # [B, 9], [B, 6]
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -131,14 +150,14 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             """[..., F, 6] loc 3, scale 3 per follower."""
             norm = pooled_normalizer(processor_params, F)
             state = obs["state"]
-            if len(signs) == 1:
+            if len(in_signs) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            obs_signs = jnp.tile(signs, (1, 3 * F))  # [G, F * 9]
-            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [G, ..., F * 9]
-            out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [G, ..., F, 6]
-            g = out_signs.reshape((len(signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
-            return jnp.mean(g * out, axis=0)
+            obs_signs = jnp.tile(in_signs, (1, F))  # [B, F * 9]
+            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [B, ..., F * 9]
+            out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [B, ..., F, 6]
+            w = out_weights.reshape((len(in_signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
+            return jnp.sum(w * out, axis=0)
 
         def apply(processor_params, policy_params, obs):
             out = follower_outputs(processor_params, policy_params, obs)
