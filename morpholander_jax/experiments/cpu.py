@@ -4,6 +4,11 @@
 `uneven`, the flat ones `even` or `relocated` at each reset): on seed 0 it landed nearer the
 centre on `even` than training on `even` alone (docs/decisions.md).
 
+The policy anchored (`ppo.policy_anchor`): no horizontal set-point where a follower is
+horizontally on its target and still. A plain MLP trained from the paper's layout keeps a push
+toward +x right above its pad, which drifts `relocated` followers 3-9 cm; anchored, seeds 0-2
+land and crash less (docs/decisions.md).
+
 One curriculum stage (land; 30 % of its episodes start hovering near the pad,
 `env.task.air_start_fraction` of the `even` and `uneven` ones). Every stage runs in one compiled program, so a hold stage
 would cost no compilation; `make sweep` compares hold stages and air-start schedules. Few
@@ -28,4 +33,5 @@ CONFIG = override(TrainConfig(), [
     "ppo.num_evals=5",
     "ppo.num_eval_envs=16",
     "ppo.learning_rate=1e-3",
+    "ppo.policy_anchor=true",
 ])

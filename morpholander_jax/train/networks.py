@@ -58,7 +58,7 @@ def mirror_signs(mirror: str) -> np.ndarray:
     return np.stack(signs)
 
 
-HORIZONTAL = np.array([0.0, 0.0, 1.0] * 3)  # [9] an observation's signs with its horizontal parts zeroed
+VERTICAL_ONLY = np.array([0.0, 0.0, 1.0] * 3)  # [9] factors of an observation that zero its horizontal parts
 
 
 def policy_branches(mirror: str = "", anchor: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +72,7 @@ def policy_branches(mirror: str = "", anchor: bool = False) -> tuple[np.ndarray,
         a.append(np.tile(g, 3))
         w.append(np.concatenate([g, np.ones(ACT_PER_FOLLOWER)]) / (2 ** len(mirror)))
         if anchor:
-            a.append(np.tile(g, 3) * HORIZONTAL)
+            a.append(np.tile(g, 3) * VERTICAL_ONLY)
             w.append(-w[-1] * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
     return np.stack(a), np.stack(w)
 
@@ -133,7 +133,7 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
     initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
     and its std the same for every input. mirror: the axes of the mirrored policy, anchor: the
     anchored policy (module docstring); "" and False: a plain MLP."""
-    in_signs, out_weights = (jnp.asarray(v, jnp.float32) for v in policy_branches(mirror, anchor))  # [B, 9], [B, 6]
+    in_factors, out_weights = (jnp.asarray(v, jnp.float32) for v in policy_branches(mirror, anchor))  # [B, 9], [B, 6]
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -150,13 +150,13 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             """[..., F, 6] loc 3, scale 3 per follower."""
             norm = pooled_normalizer(processor_params, F)
             state = obs["state"]
-            if len(in_signs) == 1:
+            if len(in_factors) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            obs_signs = jnp.tile(in_signs, (1, F))  # [B, F * 9]
+            obs_signs = jnp.tile(in_factors, (1, F))  # [B, F * 9]
             x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [B, ..., F * 9]
             out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [B, ..., F, 6]
-            w = out_weights.reshape((len(in_signs),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
+            w = out_weights.reshape((len(in_factors),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
             return jnp.sum(w * out, axis=0)
 
         def apply(processor_params, policy_params, obs):
