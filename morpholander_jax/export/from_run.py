@@ -77,9 +77,8 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
     else:
         mean, std = np.zeros(OBS_PER_FOLLOWER), np.ones(OBS_PER_FOLLOWER)
     mlp = [(np.asarray(layers[n]["kernel"]), np.asarray(layers[n]["bias"])) for n in names]
-    if cfg.ppo.policy_mirror or cfg.ppo.policy_anchor:
-        mlp = branches_as_one_mlp(mlp, np.asarray(mean, np.float64), np.asarray(std, np.float64),
-                                  cfg.ppo.policy_mirror, cfg.ppo.policy_anchor)
+    mlp = branches_as_one_mlp(mlp, np.asarray(mean, np.float64), np.asarray(std, np.float64),
+                              cfg.ppo.policy_mirror, cfg.ppo.policy_anchor)  # a plain MLP as it is
     arrays = {}
     for i, (w, b) in enumerate(mlp):
         arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b

@@ -67,10 +67,11 @@ def policy_branches(mirror: str = "", anchor: bool = False) -> tuple[np.ndarray,
     and acceleration, w = (g, 1, 1, 1) / |G| (locations signed back, scales not). Anchor: each
     branch also subtracts its horizontal locations at the input with horizontal parts zeroed.
     The plain MLP is the one branch (1, 1)."""
+    signs = mirror_signs(mirror)
     a, w = [], []
-    for g in mirror_signs(mirror):
+    for g in signs:
         a.append(np.tile(g, 3))
-        w.append(np.concatenate([g, np.ones(ACT_PER_FOLLOWER)]) / (2 ** len(mirror)))
+        w.append(np.concatenate([g, np.ones(ACT_PER_FOLLOWER)]) / len(signs))
         if anchor:
             a.append(np.tile(g, 3) * VERTICAL_ONLY)
             w.append(-w[-1] * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
@@ -153,8 +154,8 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             if len(in_factors) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            obs_signs = jnp.tile(in_factors, (1, F))  # [B, F * 9]
-            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_signs)  # [B, ..., F * 9]
+            obs_factors = jnp.tile(in_factors, (1, F))  # [B, F * 9]
+            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_factors)  # [B, ..., F * 9]
             out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [B, ..., F, 6]
             w = out_weights.reshape((len(in_factors),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
             return jnp.sum(w * out, axis=0)
