@@ -243,6 +243,34 @@ def test_approach_sums_to_the_distance_covered():
     np.testing.assert_allclose(below, [np.hypot(0.3, 1.2), 0.5], rtol=1e-6)
 
 
+def test_split_approach_pays_lining_up_during_a_descent():
+    """0.3 m above its landing point and 7 cm off, a follower descends 1 cm and closes 1 cm
+    sideways in 20 ms. One Euclidean e_w shortens by 11.9 mm (0.596 m/s), past the cap on
+    descending alone; split, each distance closes at 0.5 m/s and each is capped on its own."""
+    x = _inputs(delta=jnp.zeros((1, 9)).at[0, 0].set(0.06).at[0, 2].set(-0.29), prev_delta=jnp.array([[0.07, 0.0, -0.30]]),
+                action=jnp.zeros((1, 3)), pos=jnp.zeros((1, 3)), flying=jnp.ones(1), landed_now=jnp.zeros(1))
+    one = RewardConfig(approach_speed=10.0)
+    np.testing.assert_allclose(raw_terms(one, x)["approach"], (np.hypot(0.07, 0.3) - np.hypot(0.06, 0.29)) / 0.02, rtol=1e-5)
+    np.testing.assert_allclose(raw_terms(dataclasses.replace(one, approach_speed=0.4), x)["approach"], 0.4, rtol=1e-6)
+    split = RewardConfig(approach_speed=10.0, approach_split=True)
+    np.testing.assert_allclose(raw_terms(split, x)["approach"], 0.5 + 0.5, rtol=1e-5)
+    np.testing.assert_allclose(raw_terms(dataclasses.replace(split, approach_speed=0.4), x)["approach"], 0.8, rtol=1e-5)
+    # sideways alone at 0.3 m up pays 0.5 m/s split, 0.5 * 0.07 / 0.308 of it as one e_w
+    side = x._replace(delta=x.delta.at[0, 2].set(-0.30))
+    np.testing.assert_allclose(raw_terms(split, side)["approach"], 0.5, rtol=1e-5)
+    np.testing.assert_allclose(raw_terms(one, side)["approach"], (np.hypot(0.07, 0.3) - np.hypot(0.06, 0.3)) / 0.02, rtol=1e-4)
+    # below the landing point the height counts below_scale (3) times: rising 1 cm from 3 cm below pays 1.5 m/s
+    below = x._replace(delta=jnp.zeros((1, 9)).at[0, 2].set(0.02), prev_delta=jnp.array([[0.0, 0.0, 0.03]]))
+    np.testing.assert_allclose(raw_terms(split, below)["approach"], 3 * 0.01 / 0.02, rtol=1e-5)
+    # uncapped, its episode sum is still fixed by where the follower starts and ends
+    path = [(0.5, 0.2), (0.4, 0.25), (0.1, -0.1), (0.05, 0.0), (0.01, 0.01)]  # (horizontal, delta z) along an episode
+    free = dataclasses.replace(split, approach_speed=1e3)  # the path moves up to 17.5 m/s
+    total = sum(float(raw_terms(free, x._replace(delta=jnp.zeros((1, 9)).at[0, 0].set(h1).at[0, 2].set(z1),
+                                                  prev_delta=jnp.array([[h0, 0.0, z0]])))["approach"])
+                for (h0, z0), (h1, z1) in zip(path[:-1], path[1:]))
+    np.testing.assert_allclose(total, ((0.5 - 0.01) + (3 * 0.2 - 3 * 0.01)) / 0.02, rtol=1e-5)
+
+
 def test_worlds_get_distinct_terrains_masses_and_lags():
     env = LandingEnv(EnvConfig(task=TaskConfig(scenario="uneven")))
     models, axes = randomization_fn(env)(env.sys, jax.random.split(jax.random.PRNGKey(0), 3))

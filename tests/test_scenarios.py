@@ -8,7 +8,7 @@ import numpy as np
 
 from morpholander_jax.envs import EnvConfig, TaskConfig
 from morpholander_jax.envs.episode_end import collided, touching_leader, under_leader
-from morpholander_jax.envs.scenarios import EVEN, RELOCATED, pads_at, sample_start
+from morpholander_jax.envs.scenarios import EVEN, RELOCATED, UNEVEN, draw_scenario, pads_at, sample_start
 from morpholander_jax.system import Team
 
 
@@ -135,3 +135,16 @@ def test_touchdown_radius_narrows_the_landing_rule():
                                env.cfg.task.land_height, env.cfg.task.land_speed)
     np.testing.assert_array_equal(rule(inner), [True, False, False])
     np.testing.assert_array_equal(rule(whole), [True, True, True])
+
+
+def test_mix_draws_relocated_at_the_configured_odds():
+    """A flat world's episode is `relocated` at the odds `relocated_share`, else `even`; a rough
+    world's is always `uneven`."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 4000)
+    flat, rough = jnp.zeros((4, 4)), jnp.full((4, 4), 0.01)
+    for share in (0.0, 0.25, 0.5, 1.0):
+        cfg = EnvConfig(task=TaskConfig(scenario="mix", relocated_share=share))
+        ids = np.asarray(jax.vmap(lambda k: draw_scenario(cfg, flat, k))(keys))  # noqa: B023
+        assert set(np.unique(ids)) <= {EVEN, RELOCATED}
+        assert abs(np.mean(ids == RELOCATED) - share) < 0.025
+        assert np.all(np.asarray(jax.vmap(lambda k: draw_scenario(cfg, rough, k))(keys)) == UNEVEN)  # noqa: B023

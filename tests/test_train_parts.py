@@ -19,7 +19,7 @@ from morpholander_jax.train.checkpoint import Checkpoints, parse_selection, rank
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.eval_summary import landing_score_cm, summarize
 from morpholander_jax.train.networks import (branches_as_one_mlp, make_team_networks, mirror_signs, policy_branches,
-                                             pooled_normalizer)
+                                             pooled_normalizer, symmetry_group, turn_matrices)
 from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
 from morpholander_jax.train.ppo import adaptive_kl, linear_decay
 
@@ -90,27 +90,41 @@ def test_mirror_signs_by_hand():
 
 def test_policy_branches_by_hand():
     a, w = policy_branches("x", anchor=True)
-    np.testing.assert_array_equal(a, [[1, 1, 1] * 3, [0, 0, 1] * 3, [-1, 1, 1] * 3, [0, 0, 1] * 3])
-    np.testing.assert_array_equal(w, [[0.5] * 6, [-0.5, -0.5, 0, 0, 0, 0],
-                                      [-0.5, 0.5, 0.5, 0.5, 0.5, 0.5], [0.5, -0.5, 0, 0, 0, 0]])
+    assert a.shape == (4, 9, 9) and w.shape == (4, 6, 6)
+    for m in (a, w):  # a mirror's maps are diagonal
+        np.testing.assert_array_equal(m, np.stack([np.diag(np.diagonal(x)) for x in m]))
+    np.testing.assert_array_equal(np.diagonal(a, axis1=1, axis2=2),
+                                  [[1, 1, 1] * 3, [0, 0, 1] * 3, [-1, 1, 1] * 3, [0, 0, 1] * 3])
+    np.testing.assert_array_equal(np.diagonal(w, axis1=1, axis2=2), [[0.5] * 6, [-0.5, -0.5, 0, 0, 0, 0],
+                                                                     [-0.5, 0.5, 0.5, 0.5, 0.5, 0.5], [0.5, -0.5, 0, 0, 0, 0]])
     a, w = policy_branches()
-    np.testing.assert_array_equal(a, [[1] * 9])
-    np.testing.assert_array_equal(w, [[1] * 6])
+    np.testing.assert_array_equal(a, [np.eye(9)])
+    np.testing.assert_array_equal(w, [np.eye(6)])
+    # a quarter turn: (x, y) -> (-y, x) on position, velocity and acceleration; the locations
+    # turned back, (x, y) -> (y, -x), and the x and y scales swapped
+    np.testing.assert_array_equal(turn_matrices(4)[1], [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    a, w = policy_branches(turns=4)
+    assert a.shape == (4, 9, 9)
+    s = np.arange(1.0, 10.0)
+    np.testing.assert_array_equal(a[1] @ s, [-2, 1, 3, -5, 4, 6, -8, 7, 9])
+    np.testing.assert_array_equal(4 * w[1] @ np.array([1.0, 2, 3, 4, 5, 6]), [2, -1, 3, 5, 4, 6])
+    np.testing.assert_array_equal(a[2] @ s, [-1, -2, 3, -4, -5, 6, -7, -8, 9])  # half a turn
 
 
-@pytest.mark.parametrize("mirror,anchor", [("x", False), ("xy", False), ("", True), ("x", True)])
-def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, anchor):
+@pytest.mark.parametrize("mirror,anchor,turns", [("x", False, 1), ("xy", False, 1), ("", True, 1), ("x", True, 1),
+                                                 ("", False, 4), ("", True, 2)])
+def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, anchor, turns):
     """Trained weights stand-in (random, output layer at brax's scale) and a normaliser whose mean
-    is neither mirror-symmetric nor 0: the set-point of a mirrored input is the mirrored
-    set-point, the std the same; straight above the target (Delta s 0 along the mirrored axes) the
-    push along them is 0; anchored, an input with no horizontal parts gets no horizontal push
-    (any height, vertical speed, std); and the one wide MLP that export writes gives the same
-    outputs through the numpy policy."""
+    is neither symmetric nor 0: the set-point of a mirrored or turned input is the mirrored or
+    turned set-point, the std that of the axis it maps to; straight above the target (Delta s 0
+    along the mirrored axes, or horizontally 0 when turned) the push along them is 0; anchored, an
+    input with no horizontal parts gets no horizontal push (any height, vertical speed, std); and
+    the one wide MLP that export writes gives the same outputs through the numpy policy."""
     from morpholander_jax.policy_numpy import NumpyPolicy
     F = 2
     obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
-    net = make_team_networks(F, (16, 8), (16,), mirror=mirror, anchor=anchor)(obs_size, F * 3,
-                                                                              running_statistics.normalize)
+    net = make_team_networks(F, (16, 8), (16,), mirror=mirror, anchor=anchor, turns=turns)(
+        obs_size, F * 3, running_statistics.normalize)
     params = net.policy_network.init(jax.random.PRNGKey(0))
     stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
     mean = jax.random.normal(jax.random.PRNGKey(2), (F * 9,))
@@ -119,17 +133,21 @@ def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, an
     s = jax.random.normal(jax.random.PRNGKey(1), (64, F * 9))
     apply = lambda x: net.policy_network.apply(stats, params, {"state": x, "privileged_state": jnp.zeros((64, 36))})  # noqa: E731
     out = apply(s)
-    for g in mirror_signs(mirror)[1:]:
-        mirrored = apply(s * jnp.tile(jnp.asarray(g, jnp.float32), 3 * F))
-        np.testing.assert_allclose(mirrored[:, :F * 3], out[:, :F * 3] * np.tile(g, F), atol=1e-5)
-        np.testing.assert_allclose(mirrored[:, F * 3:], out[:, F * 3:], atol=1e-5)
+
+    def per_follower(x, g):  # g [3, 3] applied to each follower's 3-vectors of x [64, F * k * 3]
+        return np.einsum("ij,nkj->nki", g, np.asarray(x).reshape(64, -1, 3)).reshape(64, -1)
+
+    for g in symmetry_group(mirror, turns)[1:]:
+        mapped = apply(jnp.asarray(per_follower(s, g), jnp.float32))
+        np.testing.assert_allclose(mapped[:, :F * 3], per_follower(out[:, :F * 3], g), atol=1e-5)
+        np.testing.assert_allclose(mapped[:, F * 3:], per_follower(out[:, F * 3:], np.abs(g)), atol=1e-5)
     assert np.abs(out[:, :F * 3]).mean() > 1e-3  # not trivially zero
     on_axis = s * jnp.tile(jnp.asarray([0.0 if a in mirror else 1.0 for a in "xyz"]), 3 * F)
     for i, axis in enumerate("xy"):
         if axis in mirror:
             np.testing.assert_allclose(apply(on_axis)[:, i:F * 3:3], 0.0, atol=1e-6)
     vertical = apply(s * jnp.tile(jnp.asarray([0.0, 0.0, 1.0]), 3 * F))
-    if anchor:
+    if anchor or turns > 1:
         np.testing.assert_allclose(vertical[:, 0:F * 3:3], 0.0, atol=1e-6)
         np.testing.assert_allclose(vertical[:, 1:F * 3:3], 0.0, atol=1e-6)
         assert np.abs(vertical[:, 2:F * 3:3]).mean() > 1e-3  # the vertical set-point is free
@@ -138,8 +156,8 @@ def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, an
     m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
     names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
     mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
-    wide = branches_as_one_mlp(mlp, m, sd, mirror, anchor)
-    n_b = 2 ** len(mirror) * (2 if anchor else 1)
+    wide = branches_as_one_mlp(mlp, m, sd, mirror, anchor, turns)
+    n_b = 2 ** len(mirror) * turns * (2 if anchor else 1)
     assert [w.shape for w, _ in wide] == [(9, 16 * n_b), (16 * n_b, 8 * n_b), (8 * n_b, 6)]
     arrays = {"obs_mean": m, "obs_std": sd}
     for i, (w, b) in enumerate(wide):
@@ -148,6 +166,37 @@ def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, an
               "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
     loc = NumpyPolicy(header, arrays).location(np.asarray(s).reshape(64, F, 9))
     np.testing.assert_allclose(loc.reshape(64, F * 3), out[:, :F * 3], atol=1e-5)
+
+
+def test_partly_symmetric_policy_is_the_plain_and_the_symmetric_mixed():
+    """symmetry_weight 0.3 with quarter turns and the anchor, on the same weights and normaliser:
+    0.7 of the anchored plain MLP plus 0.3 of the anchored turned average, locations and scales;
+    its export is the same one wide MLP."""
+    from morpholander_jax.policy_numpy import NumpyPolicy
+    F = 2
+    obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
+    nets = {w: make_team_networks(F, (16, 8), (16,), anchor=True, turns=t, symmetry_weight=w)(
+        obs_size, F * 3, running_statistics.normalize) for t, w in ((1, 0.0), (4, 1.0), (4, 0.3))}
+    params = nets[0.3].policy_network.init(jax.random.PRNGKey(0))
+    stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
+    stats = stats.replace(mean=dict(stats.mean, state=jax.random.normal(jax.random.PRNGKey(2), (F * 9,))),
+                          std=dict(stats.std, state=0.5 + jax.random.uniform(jax.random.PRNGKey(3), (F * 9,))))
+    obs = {"state": jax.random.normal(jax.random.PRNGKey(1), (64, F * 9)), "privileged_state": jnp.zeros((64, 36))}
+    out = {w: np.asarray(n.policy_network.apply(stats, params, obs)) for w, n in nets.items()}
+    np.testing.assert_allclose(out[0.3], 0.7 * out[0.0] + 0.3 * out[1.0], atol=1e-5)
+    assert np.abs(out[1.0] - out[0.0]).mean() > 1e-3  # the two parts differ
+    pooled = pooled_normalizer(stats, F)
+    m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
+    names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
+    mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
+    wide = branches_as_one_mlp(mlp, m, sd, anchor=True, turns=4, symmetry_weight=0.3)
+    arrays = {"obs_mean": m, "obs_std": sd}
+    for i, (w, b) in enumerate(wide):
+        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
+    header = {"format": "morpholander-policy", "version": 1, "activation": "swish", "n_layers": len(wide),
+              "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
+    loc = NumpyPolicy(header, arrays).location(np.asarray(obs["state"]).reshape(64, F, 9))
+    np.testing.assert_allclose(loc.reshape(64, F * 3), out[0.3][:, :F * 3], atol=1e-5)
 
 
 def test_plan_splits_intervals_epochs_and_steps():
@@ -300,10 +349,14 @@ def test_config_json_round_trip():
     ("ppo.policy_mirror=z", "ppo.policy_mirror: must be distinct letters of 'xy'"),
     ("ppo.policy_mirror=xx", "ppo.policy_mirror: must be distinct letters of 'xy'"),
     ("ppo.policy_anchor=2", "ppo.policy_anchor"),
+    ("ppo.policy_turns=3", "ppo.policy_turns: must be one of 1, 2, 4"),
+    ("ppo.policy_symmetry_weight=1.5", "ppo.policy_symmetry_weight: must be in"),
+    ("env.task.relocated_share=-0.1", "env.task.relocated_share: must be in"),
+    ("ppo.policy_turns=4 ppo.policy_mirror=x", "ppo.policy_turns: a turn by 180 degrees after a mirror is the mirror of y"),
 ])
 def test_bad_config_is_rejected(item, message):
     with pytest.raises(ConfigError, match=message):
-        validate(override(TrainConfig(), [item]))
+        validate(override(TrainConfig(), item.split()))
 
 
 @pytest.mark.parametrize("args, message", [

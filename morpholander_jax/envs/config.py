@@ -26,7 +26,7 @@ class TaskConfig:
     relocated: followers start on the pads, hover `hover_height` above them while the leader glides
       `relocate_distance` to a new position and halts, then land.
     mix: all three in one batch: every third world has rough terrain and runs `uneven`, the other
-      worlds are flat and draw `even` or `relocated` (equal odds) at each episode's reset.
+      worlds are flat and draw `relocated` (odds `relocated_share`) or `even` at each episode's reset.
     Stage `hold` (curriculum stage 1): start within `hold_radius` of the hover point above the
     assigned pad and hold it; `land` (stage 2): the scenario above, the target is the pad, and
     `air_start_fraction` of the even / uneven episodes start hovering as in stage 1 instead of on
@@ -50,6 +50,7 @@ class TaskConfig:
     hover_height: float = 0.3  # m above the landing point
     hold_radius: float = 0.3  # m, stage-1 start radius around the hover point
     air_start_fraction: float = 0.3  # share of stage-2 even / uneven episodes that start hovering as in stage 1
+    relocated_share: float = 0.5  # mix: the odds that a flat world's episode is `relocated` (else `even`)
     relocate_distance: float = 0.5  # m
     relocate_at: float = 1.5  # s after reset
     relocate_s: float = 2.0  # s of gliding
@@ -80,6 +81,7 @@ class TaskConfig:
         for name in ("land_height", "land_speed", "land_hold_s", "crash_tilt", "crash_speed",
                      "bounds_xy", "bounds_z"):
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        require(0 <= self.relocated_share <= 1, "relocated_share", f"must be in [0, 1], got {self.relocated_share}")
         require(0 <= self.air_start_fraction <= 1, "air_start_fraction",
                 f"must be in [0, 1], got {self.air_start_fraction}")
         require(0.5 * self.start_distance + self.start_jitter + 0.5 * self.start_separation < self.bounds_xy,
@@ -89,7 +91,7 @@ class TaskConfig:
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
     """Weights of the reward's terms, each named like its term (envs/rewards.py), and their shapes
-    (radii, below_scale, approach_speed, approach_time).
+    (radii, below_scale, approach_speed, approach_time, approach_split).
 
     The paper's r = -e_d - alpha e_v - beta e_a - gamma e_u + xi [e_d < 5 cm] is `distance`,
     `velocity` (alpha), `acceleration` (beta), `effort` (gamma) and `proximity` (xi), with the
@@ -109,6 +111,9 @@ class RewardConfig:
     # s: near the landing point the paid closing speed is also capped at e_w / approach_time (its
     # distance before the step over this time), so arriving fast pays no more than settling; 0: off
     approach_time: float = 0.0
+    # True: the horizontal distance and the height difference are two closing speeds, each capped
+    # on its own, so that lining up over the pad pays during a descent that already earns the cap
+    approach_split: bool = False
     precision: float = 0.5  # peak of exp(-e_d / precision_radius) per step
     precision_radius: float = 0.01  # m, e-folding distance of the precision term
     landed: float = 20.0  # once per landing
@@ -131,7 +136,7 @@ class RewardConfig:
 
 
 # The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed,
-# approach_time are not).
+# approach_time, approach_split are not).
 REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
                   "separation", "landed", "centred", "crashed")
 

@@ -12,7 +12,11 @@ Per follower, summed over the followers:
   and an episode's end by itself (a crash, a time-out) earns nothing. The cap leaves flying
   faster than approach_speed unpaid, so that the follower arrives no faster; the distance cap
   leaves closing faster than the remaining distance allows in approach_time unpaid, so that a
-  follower that sets down sliding earns no more than one that settles over the pad first;
+  follower that sets down sliding earns no more than one that settles over the pad first. With
+  `approach_split` the horizontal distance and the height difference are two such distances,
+  each capped on its own: under one Euclidean e_w a follower 0.3 m above its pad and 7 cm off
+  earns the cap by descending alone (closing 7 cm sideways shortens e_w by 8 mm), so it sets
+  down where it is; split, lining up pays as much as descending;
 - precision: exp(-e_d / precision_radius) per step, steepest at the target;
 - landed: 1 once, at the step a follower lands;
 - centred: once, at the same step, max(0, 1 - its horizontal offset / centred_radius): every
@@ -69,6 +73,16 @@ def approach_distance(cfg: RewardConfig, delta: jax.Array) -> jax.Array:
     return _norm(jnp.concatenate([delta[:, :2], dz[:, None]], axis=-1))
 
 
+def approach_parts(cfg: RewardConfig, delta: jax.Array) -> jax.Array:
+    """[F, P] the distances whose closing speeds the approach term pays, for delta [F, 3]: e_w
+    alone (P = 1), or with `approach_split` the horizontal distance and the height difference,
+    below counted below_scale times (P = 2)."""
+    if not cfg.approach_split:
+        return approach_distance(cfg, delta)[:, None]
+    dz = jnp.where(delta[:, 2] > 0, cfg.below_scale * delta[:, 2], -delta[:, 2])
+    return jnp.stack([_norm(delta[:, :2]), dz], axis=-1)
+
+
 def crowding(cfg: RewardConfig, pos: jax.Array) -> jax.Array:
     """[F]: per follower, the sum over the others of max(0, 1 - d / separation_radius), d the
     distance of the two centres. pos [F, 3]."""
@@ -79,20 +93,21 @@ def crowding(cfg: RewardConfig, pos: jax.Array) -> jax.Array:
 
 def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
     """Each term with its weight at 1, summed over followers: name -> []. Only the radii,
-    below_scale, approach_speed and approach_time of `cfg` are read here."""
+    below_scale, approach_speed, approach_time and approach_split of `cfg` are read here."""
     e_d = _norm(x.delta[:, 0:3])
     horizontal = _norm(x.delta[:, 0:2])
-    e_w_before = approach_distance(cfg, x.prev_delta)
+    e_w_before = approach_parts(cfg, x.prev_delta)  # [F, P]
     cap = cfg.approach_speed
     if cfg.approach_time > 0:
         cap = jnp.minimum(cap, e_w_before / cfg.approach_time)
+    closing = (e_w_before - approach_parts(cfg, x.delta[:, 0:3])) / x.dt
     per_step = {
         "distance": -e_d,
         "velocity": -_norm(x.delta[:, 3:6]),
         "acceleration": -_norm(x.delta[:, 6:9]),
         "effort": -_norm(x.action),
         "proximity": (e_d < cfg.proximity_radius).astype(e_d.dtype),
-        "approach": jnp.minimum((e_w_before - approach_distance(cfg, x.delta[:, 0:3])) / x.dt, cap),
+        "approach": jnp.sum(jnp.minimum(closing, cap), axis=-1),
         "precision": jnp.exp(-e_d / cfg.precision_radius),
         "separation": -crowding(cfg, x.pos),
     }

@@ -48,11 +48,11 @@ def rough_worlds(cfg: EnvConfig, n_worlds: int) -> np.ndarray:
 
 def draw_scenario(cfg: EnvConfig, heights: jax.Array, key: jax.Array) -> jax.Array:
     """[] int32 scenario id of an episode: the configured one, or for `mix` uneven on a rough
-    world and even or relocated (equal odds) on a flat one."""
+    world and on a flat one relocated (odds `task.relocated_share`) or even."""
     scenario = cfg.task.scenario
     if scenario != MIX:
         return jnp.asarray(SCENARIO_ID[scenario], jnp.int32)
-    flat = jnp.where(jax.random.bernoulli(key), RELOCATED, EVEN)
+    flat = jnp.where(jax.random.bernoulli(key, cfg.task.relocated_share), RELOCATED, EVEN)
     return jnp.where(jnp.any(heights != 0.0), UNEVEN, flat).astype(jnp.int32)
 
 

@@ -12,6 +12,7 @@ from morpholander_jax.config import require
 from morpholander_jax.envs.config import REWARD_WEIGHTS, EnvConfig
 
 MIRROR_AXES = "xy"  # the horizontal axes a policy may be mirrored in (ppo.policy_mirror)
+POLICY_TURNS = (1, 2, 4)  # ppo.policy_turns: the turns whose maps are exact (entries 0, +-1)
 
 
 LR_SCHEDULES = ("constant", "linear", "adaptive_kl")
@@ -54,6 +55,11 @@ class PPOConfig:
     # no horizontal set-point where the follower is horizontally on its target and still
     # (train/networks.py)
     policy_anchor: bool = False
+    # the policy turns with Delta s about the vertical by every multiple of 360 / policy_turns
+    # degrees (1: not at all, 2, 4), so that it treats every horizontal direction alike (train/networks.py)
+    policy_turns: int = 1
+    # the share of the policy that is the mirrored / turned average; the rest is the plain MLP
+    policy_symmetry_weight: float = 1.0
     max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):
@@ -71,6 +77,13 @@ class PPOConfig:
         require(self.max_devices_per_host >= 0, "max_devices_per_host", "must be >= 0")
         require(self.noise_scale > 0, "noise_scale", f"must be > 0, got {self.noise_scale}")
         require(self.policy_init_scale > 0, "policy_init_scale", f"must be > 0, got {self.policy_init_scale}")
+        require(0 <= self.policy_symmetry_weight <= 1, "policy_symmetry_weight",
+                f"must be in [0, 1], got {self.policy_symmetry_weight}")
+        require(self.policy_turns in POLICY_TURNS, "policy_turns",
+                f"must be one of {', '.join(map(str, POLICY_TURNS))}, got {self.policy_turns}")
+        require(self.policy_turns == 1 or not self.policy_mirror, "policy_turns",
+                "a turn by 180 degrees after a mirror is the mirror of y, which sends the crossing followers"
+                f" onto paths that meet: use policy_mirror=\"\" with policy_turns={self.policy_turns}")
         require(set(self.policy_mirror) <= set(MIRROR_AXES) and len(set(self.policy_mirror)) == len(self.policy_mirror),
                 "policy_mirror", f"must be distinct letters of {MIRROR_AXES!r} (\"\" for none), got {self.policy_mirror!r}")
         require(all(h > 0 for h in self.policy_hidden + self.value_hidden), "policy_hidden",

@@ -24,9 +24,18 @@ input with its horizontal parts (of position, velocity and acceleration) zeroed:
 loc_xy(s) = loc_mlp_xy(s) - loc_mlp_xy(P s). A follower horizontally on its target and at rest
 horizontally gets no horizontal push, at any height; elsewhere the policy is any MLP. A plain MLP
 trained from the paper's layout pushes 0.08-0.25 m/s toward +x right above its pad, which drifts
-`relocated` followers 3-9 cm as they descend (docs/training.md). Mirror and anchor compose: the
-policy is a sum over branches b of w_b * mlp(a_b s) (`policy_branches`), written as one MLP
-B times as wide.
+`relocated` followers 3-9 cm as they descend (docs/training.md).
+
+Turned policy (`turns`, 2 or 4): the average over the turns about the vertical by multiples of
+360 / turns degrees, loc(s) = mean_R R^-1 loc_mlp(R s), so loc(R s) = R loc(s): a gain learned
+along x is the gain along y, and with 2 or 4 a follower horizontally on its target and still gets
+no horizontal push (a turn by 180 degrees leaves that input as it is and flips the push). Every
+training approach of the paper's layout comes from +x, so a plain MLP lines up along y about half
+as fast as along x, and `relocated`, whose glide takes any direction, trails by that (docs/training.md).
+Turns do not compose with a mirror (a 180 degree turn after the x mirror is the y mirror).
+
+Mirror, turns and anchor compose as branches: the policy is (loc, scale) = sum_b W_b mlp(A_b s)
+(`policy_branches`), written as one MLP B times as wide.
 """
 from __future__ import annotations
 
@@ -58,45 +67,67 @@ def mirror_signs(mirror: str) -> np.ndarray:
     return np.stack(signs)
 
 
-VERTICAL_ONLY = np.array([0.0, 0.0, 1.0] * 3)  # [9] factors of an observation that zero its horizontal parts
+def turn_matrices(turns: int) -> np.ndarray:
+    """[turns, 3, 3] the turns about the vertical by k * 360 / turns degrees, k = 0 .. turns - 1
+    (turns 1, 2 or 4: entries 0 and +-1), the identity first."""
+    out = []
+    for k in range(turns):
+        c, s = round(np.cos(2 * np.pi * k / turns)), round(np.sin(2 * np.pi * k / turns))
+        out.append(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+    return np.stack(out)
 
 
-def policy_branches(mirror: str = "", anchor: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """The policy as a sum of branches, loc/scale = sum_b w_b * mlp(a_b * s): (a [B, 9], w [B, 6]).
-    Mirror (`mirror_signs`): one branch per group element g, a = g tiled over position, velocity
-    and acceleration, w = (g, 1, 1, 1) / |G| (locations signed back, scales not). Anchor: each
-    branch also subtracts its horizontal locations at the input with horizontal parts zeroed.
-    The plain MLP is the one branch (1, 1)."""
-    signs = mirror_signs(mirror)
-    a, w = [], []
-    for g in signs:
-        a.append(np.tile(g, 3))
-        w.append(np.concatenate([g, np.ones(ACT_PER_FOLLOWER)]) / len(signs))
+def symmetry_group(mirror: str = "", turns: int = 1) -> np.ndarray:
+    """[G, 3, 3] the maps of the policy's symmetry group: each turn of `turn_matrices` after each
+    mirror of `mirror_signs`, the identity first."""
+    return np.stack([r @ np.diag(g) for r in turn_matrices(turns) for g in mirror_signs(mirror)])
+
+
+VERTICAL_ONLY = np.diag([0.0, 0.0, 1.0] * 3)  # [9, 9] zeroes an observation's horizontal parts
+
+
+def policy_branches(mirror: str = "", anchor: bool = False, turns: int = 1,
+                    symmetry_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The policy as a sum of branches, (loc, scale) = sum_b W_b mlp(A_b s): (A [B, 9, 9], W [B, 6, 6]).
+    Symmetry (`symmetry_group`): one branch per group element g, A = g on position, velocity and
+    acceleration alike, W = (g^-1 on the locations, |g^-1| on the scales) / |G|, so that
+    loc(g s) = g loc(s) and each scale follows its axis. symmetry_weight w < 1 keeps 1 - w of the
+    plain MLP beside w of that average (the identity's branch weighs 1 - w + w / |G|): a prior
+    toward the symmetry, not a constraint. Anchor: each branch also subtracts its horizontal
+    locations at the input with its horizontal parts zeroed. The plain MLP is the one branch (I, I)."""
+    A, W = [], []
+    group = symmetry_group(mirror, turns)
+    for i, g in enumerate(group):
+        back = g.T  # g^-1: every element is orthogonal
+        share = symmetry_weight / len(group) + (1.0 - symmetry_weight) * (i == 0)
+        A.append(np.kron(np.eye(3), g))
+        W.append(np.block([[back, np.zeros((3, 3))], [np.zeros((3, 3)), np.abs(back)]]) * share)
         if anchor:
-            a.append(np.tile(g, 3) * VERTICAL_ONLY)
-            w.append(-w[-1] * np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]))
-    return np.stack(a), np.stack(w)
+            A.append(A[-1] @ VERTICAL_ONLY)
+            W.append(-np.diag([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]) @ W[-1])
+    return np.stack(A), np.stack(W)
 
 
 def branches_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str = "",
-                        anchor: bool = False) -> list:
+                        anchor: bool = False, turns: int = 1, symmetry_weight: float = 1.0) -> list:
     """The policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs, then 3
     scales) under the normaliser (mean, std) [9] with the branches of `policy_branches`, as one
-    plain MLP on the same normalised input: branch b reads a_b s normalised,
-    (a_b s - mean) / std = a_b n + (a_b mean - mean) / std for n = (s - mean) / std, so its first
-    layer is the kernel's rows times a_b with that shift in its bias; the hidden layers are
-    block-diagonal; the last sums the branches' outputs weighted by w_b. Same activations; B
+    plain MLP on the same normalised input n = (s - mean) / std: branch b reads A_b s normalised,
+    (A_b s - mean) / std = M_b n + (A_b mean - mean) / std with M_b = diag(1 / std) A_b diag(std),
+    so its first layer is M_b^T times the kernel, with that shift in its bias; the hidden layers
+    are block-diagonal; the last sums the branches' outputs mapped by W_b. Same activations; B
     times the hidden widths."""
-    a, wts = policy_branches(mirror, anchor)
-    n_b = len(a)
+    A, W = policy_branches(mirror, anchor, turns, symmetry_weight)
+    n_b = len(A)
     layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
     if n_b == 1:
         return layers
     (w0, b0), last = layers[0], layers[-1]
-    branch_w = [g[:, None] * w0 for g in a]  # branch b's first layer on n
-    branch_b = [b0 + ((g * mean - mean) / std) @ w0 for g in a]
-    if len(layers) == 1:  # one linear layer: the weighted sum of the branches is one kernel
-        return [(sum(o * w for o, w in zip(wts, branch_w)), sum(o * b for o, b in zip(wts, branch_b)))]
+    M = A * std[None, None, :] / std[None, :, None]
+    branch_w = [m.T @ w0 for m in M]  # branch b's first layer on n
+    branch_b = [b0 + ((a @ mean - mean) / std) @ w0 for a in A]
+    if len(layers) == 1:  # one linear layer: the mapped sum of the branches is one kernel
+        return [(sum(k @ o.T for k, o in zip(branch_w, W)), sum(c @ o.T for c, o in zip(branch_b, W)))]
     out = [(np.concatenate(branch_w, axis=1), np.concatenate(branch_b))]
     for w, b in layers[1:-1]:
         block = np.zeros((n_b * w.shape[0], n_b * w.shape[1]))
@@ -104,7 +135,7 @@ def branches_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror:
             block[i * w.shape[0]:(i + 1) * w.shape[0], i * w.shape[1]:(i + 1) * w.shape[1]] = w
         out.append((block, np.tile(b, n_b)))
     w, b = last
-    out.append((np.concatenate([w * o[None, :] for o in wts], axis=0), np.sum([o * b for o in wts], axis=0)))
+    out.append((np.concatenate([w @ o.T for o in W], axis=0), np.sum([b @ o.T for o in W], axis=0)))
     return out
 
 
@@ -127,14 +158,17 @@ def pooled_normalizer(params, n_followers: int):
 
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
                        value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0,
-                       init_scale: float = 1.0, mirror: str = "", anchor: bool = False):
+                       init_scale: float = 1.0, mirror: str = "", anchor: bool = False, turns: int = 1,
+                       symmetry_weight: float = 1.0):
     """A brax `network_factory` for the shared follower policy and a privileged critic.
     noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
     the tanh is about 0.69 x noise_scale). init_scale multiplies the policy's output layer at
     initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
     and its std the same for every input. mirror: the axes of the mirrored policy, anchor: the
-    anchored policy (module docstring); "" and False: a plain MLP."""
-    in_factors, out_weights = (jnp.asarray(v, jnp.float32) for v in policy_branches(mirror, anchor))  # [B, 9], [B, 6]
+    anchored policy, turns: the turned policy, symmetry_weight: the share of the mirrored / turned
+    average (module docstring); "", False and 1: a plain MLP."""
+    in_maps, out_maps = (jnp.asarray(v, jnp.float32)  # [B, 9, 9], [B, 6, 6]
+                         for v in policy_branches(mirror, anchor, turns, symmetry_weight))
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -151,14 +185,14 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             """[..., F, 6] loc 3, scale 3 per follower."""
             norm = pooled_normalizer(processor_params, F)
             state = obs["state"]
-            if len(in_factors) == 1:
+            if len(in_maps) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            obs_factors = jnp.tile(in_factors, (1, F))  # [B, F * 9]
-            x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(obs_factors)  # [B, ..., F * 9]
+            per = state.reshape(state.shape[:-1] + (F, OBS_PER_FOLLOWER))
+            mapped = jnp.einsum("bij,...j->b...i", in_maps, per)  # [B, ..., F, 9]
+            x = jax.vmap(lambda m: preprocess_observations_fn(m.reshape(state.shape), norm))(mapped)  # [B, ..., F * 9]
             out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [B, ..., F, 6]
-            w = out_weights.reshape((len(in_factors),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,))
-            return jnp.sum(w * out, axis=0)
+            return jnp.einsum("bij,b...j->...i", out_maps, out)
 
         def apply(processor_params, policy_params, obs):
             out = follower_outputs(processor_params, policy_params, obs)
