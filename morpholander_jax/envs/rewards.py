@@ -100,14 +100,15 @@ def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
     cap = cfg.approach_speed
     if cfg.approach_time > 0:
         cap = jnp.minimum(cap, e_w_before / cfg.approach_time)
-    closing = (e_w_before - approach_parts(cfg, x.delta[:, 0:3])) / x.dt
+    approach = jnp.minimum((e_w_before - approach_parts(cfg, x.delta[:, 0:3])) / x.dt, cap)
+    approach = jnp.sum(approach, axis=-1) if cfg.approach_split else approach[:, 0]
     per_step = {
         "distance": -e_d,
         "velocity": -_norm(x.delta[:, 3:6]),
         "acceleration": -_norm(x.delta[:, 6:9]),
         "effort": -_norm(x.action),
         "proximity": (e_d < cfg.proximity_radius).astype(e_d.dtype),
-        "approach": jnp.sum(jnp.minimum(closing, cap), axis=-1),
+        "approach": approach,
         "precision": jnp.exp(-e_d / cfg.precision_radius),
         "separation": -crowding(cfg, x.pos),
     }

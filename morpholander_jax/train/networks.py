@@ -169,6 +169,9 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
     average (module docstring); "", False and 1: a plain MLP."""
     in_maps, out_maps = (jnp.asarray(v, jnp.float32)  # [B, 9, 9], [B, 6, 6]
                          for v in policy_branches(mirror, anchor, turns, symmetry_weight))
+    # maps without off-diagonal entries (no turns) act as elementwise factors: the same program, to
+    # the last bit, as a policy built from factors, so that a run reproduces its earlier results
+    diagonal = turns == 1
 
     def factory(observation_size, action_size: int,
                 preprocess_observations_fn: types.PreprocessObservationFn = types.identity_observation_preprocessor
@@ -188,10 +191,17 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             if len(in_maps) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            per = state.reshape(state.shape[:-1] + (F, OBS_PER_FOLLOWER))
-            mapped = jnp.einsum("bij,...j->b...i", in_maps, per)  # [B, ..., F, 9]
-            x = jax.vmap(lambda m: preprocess_observations_fn(m.reshape(state.shape), norm))(mapped)  # [B, ..., F * 9]
+            if diagonal:  # mirrors and the anchor: factors, elementwise
+                factors = jnp.tile(jnp.diagonal(in_maps, axis1=1, axis2=2), (1, F))  # [B, F * 9]
+                x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(factors)  # [B, ..., F * 9]
+            else:
+                per = state.reshape(state.shape[:-1] + (F, OBS_PER_FOLLOWER))
+                mapped = jnp.einsum("bij,...j->b...i", in_maps, per)  # [B, ..., F, 9]
+                x = jax.vmap(lambda m: preprocess_observations_fn(m.reshape(state.shape), norm))(mapped)  # [B, ..., F * 9]
             out = mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))  # [B, ..., F, 6]
+            if diagonal:
+                w = jnp.diagonal(out_maps, axis1=1, axis2=2)
+                return jnp.sum(w.reshape((len(w),) + (1,) * (out.ndim - 2) + (2 * ACT_PER_FOLLOWER,)) * out, axis=0)
             return jnp.einsum("bij,b...j->...i", out_maps, out)
 
         def apply(processor_params, policy_params, obs):
