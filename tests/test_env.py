@@ -175,7 +175,7 @@ def _inputs(**kw):
                               [0.0, 0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]),
              prev_delta=jnp.array([[0.312, 0.416, 0.0], [0.0, 0.0, 0.03]]), action=jnp.array([[0.6, 0.8, 0.0], [0.0, 0.0, -0.5]]),
              pos=jnp.array([[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]), flying=jnp.ones(2), landed_now=jnp.zeros(2),
-             crashed=jnp.array(0.0), dt=0.02)
+             crashed=jnp.array(0.0), dt=0.02, hover=jnp.array(0.0))
     x.update(kw)
     return RewardInputs(**x)
 
@@ -183,7 +183,8 @@ def _inputs(**kw):
 def test_reward_terms_by_hand():
     cfg = RewardConfig(distance=1.0, velocity=0.5, acceleration=0.1, effort=0.2, proximity=2.0, proximity_radius=0.05,
                        approach=3.0, below_scale=1.0, approach_speed=10.0, precision=4.0, precision_radius=0.01,
-                       separation=2.0, separation_radius=0.2, landed=10.0, centred=30.0, centred_radius=0.02,
+                       tracking=1.5, tracking_radius=0.1, separation=2.0, separation_radius=0.2, landed=10.0,
+                       centred=30.0, centred_radius=0.02,
                        crashed=50.0)
     terms = reward_terms(weights_of(cfg), cfg, _inputs())
     np.testing.assert_allclose(terms["distance"], -(0.5 + 0.03), rtol=1e-6)
@@ -202,6 +203,10 @@ def test_reward_terms_by_hand():
     loose = reward_terms(weights_of(cfg), dataclasses.replace(cfg, approach_time=0.4), _inputs())
     np.testing.assert_allclose(loose["approach"], 3.0 * 1.0, rtol=1e-5)
     np.testing.assert_allclose(terms["precision"], 4.0 * (np.exp(-50.0) + np.exp(-3.0)), rtol=1e-6)
+    # tracking pays only while the target is the hover point: e_d 0.5 m and 3 cm at a 10 cm radius
+    assert float(terms["tracking"]) == 0.0
+    hovering = reward_terms(weights_of(cfg), cfg, _inputs(hover=jnp.array(1.0)))
+    np.testing.assert_allclose(hovering["tracking"], 1.5 * (np.exp(-5.0) + np.exp(-0.3)), rtol=1e-6)
     assert float(terms["landed"]) == 0.0 and float(terms["centred"]) == 0.0 and float(terms["crashed"]) == 0.0
     assert float(terms["separation"]) == 0.0  # 1 m apart, beyond separation_radius
     # 15 cm apart: each pays 1 - 0.15 / 0.2 = 0.25; the one down on its pad (not flying) pays none

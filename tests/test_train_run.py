@@ -7,8 +7,12 @@ stopping at a checkpoint, and a full disk.
 One uninterrupted run (`run_a`, in this process) is the reference, and the one learning run of
 the suite. The fault tests resume copies cut back to a late checkpoint, in subprocesses (those
 that are killed or signalled) or in this process (whose programs are compiled already), and
-finish them here. The subprocesses share a persistent compilation cache of this module's own: the
-first (the SIGKILL test's) compiles and fills it, the later ones only read it, so that none is
+finish them here. The subprocesses share a persistent compilation cache of this module's own.
+The reference run writes its programs there (it only writes: the cache is new, and it is off
+again in this process once the run ends, since reading cached CPU executables in-process has
+segfaulted, conftest.py); the first subprocess (the SIGKILL test's) reads those whose text is
+the same in both processes (the evaluation) and adds the training epoch, whose nested functions
+jax numbers by what the process traced before; the later ones read everything, so that none is
 killed while jax writes an entry (it writes them in place).
 """
 import json
@@ -23,6 +27,7 @@ import jax
 import numpy as np
 import pytest
 from conftest import CACHE, cache_env
+from jax.experimental.compilation_cache import compilation_cache as jax_cache
 
 from morpholander_jax import cli
 from morpholander_jax.config import override
@@ -103,11 +108,20 @@ def run_a(tmp_path_factory):
 
     jax.monitoring.register_event_duration_secs_listener(on_duration)
     train_loop.run_interval = timed
+    fill = "JAX_COMPILATION_CACHE_DIR" in CHILD_ENV and not CACHE  # the module's own cache, still empty
+    if fill:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        jax_cache.set_cache_dir(CHILD_ENV["JAX_COMPILATION_CACHE_DIR"])
+        jax_cache.reset_cache()  # a cache this process looked up before is looked up again
     try:
         summary = train_run.train(CFG, out, show_progress=False)
     finally:
         train_loop.run_interval = original
         jax.monitoring.unregister_event_duration_listener(on_duration)
+        if fill:
+            jax_cache.set_cache_dir(None)
+            jax_cache.reset_cache()
     return out, summary, compiles, intervals
 
 

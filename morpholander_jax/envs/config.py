@@ -116,6 +116,8 @@ class RewardConfig:
     approach_split: bool = False
     precision: float = 0.5  # peak of exp(-e_d / precision_radius) per step
     precision_radius: float = 0.01  # m, e-folding distance of the precision term
+    tracking: float = 0.0  # peak of exp(-e_d / tracking_radius) per step while the target is the hover point
+    tracking_radius: float = 0.1  # m, e-folding distance of the tracking term
     landed: float = 20.0  # once per landing
     centred: float = 20.0  # once per landing, times max(0, 1 - horizontal offset / centred_radius)
     centred_radius: float = 0.06  # m, the offset from the pad's centre beyond which a landing pays landed alone
@@ -128,6 +130,7 @@ class RewardConfig:
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         require(self.proximity_radius > 0, "proximity_radius", "must be > 0")
         require(self.precision_radius > 0, "precision_radius", "must be > 0")
+        require(self.tracking_radius > 0, "tracking_radius", "must be > 0")
         require(self.centred_radius > 0, "centred_radius", "must be > 0")
         require(self.separation_radius > 0, "separation_radius", "must be > 0")
         require(self.below_scale >= 1, "below_scale", f"must be >= 1, got {self.below_scale}")
@@ -138,7 +141,7 @@ class RewardConfig:
 # The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed,
 # approach_time, approach_split are not).
 REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
-                  "separation", "landed", "centred", "crashed")
+                  "tracking", "separation", "landed", "centred", "crashed")
 
 
 @dataclasses.dataclass(frozen=True)

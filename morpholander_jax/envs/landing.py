@@ -244,7 +244,7 @@ class LandingEnv(Env):
 
         terms = reward_terms(self.reward_weights, cfg.reward, RewardInputs(
             true_delta, info["prev_delta"], vel_sp, s.pos, (~info["down"]).astype(jnp.float32), landed_now,
-            crash.astype(jnp.float32), self.policy_dt))
+            crash.astype(jnp.float32), self.policy_dt, hover))
         terms = {name: jnp.where(ok, value, 0.0) for name, value in terms.items()}
         reward = sum(terms.values())
 

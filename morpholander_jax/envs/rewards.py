@@ -18,6 +18,12 @@ Per follower, summed over the followers:
   earns the cap by descending alone (closing 7 cm sideways shortens e_w by 8 mm), so it sets
   down where it is; split, lining up pays as much as descending;
 - precision: exp(-e_d / precision_radius) per step, steepest at the target;
+- tracking: exp(-e_d / tracking_radius) per step while the target is the hover point above the
+  pad (`relocated` until the descent, the hold stage): the discount leaves a `relocated`
+  follower trailing its gliding pad almost nothing of the landing 2-3 s ahead, and a
+  1-cm precision term nothing beyond a few cm, so this pays keeping up within a glide's lag of
+  10-20 cm every step. Its schedule is the task's, not the follower's, so hovering longer never
+  pays (a wide per-step term while the target is the pad would pay hovering instead of landing);
 - landed: 1 once, at the step a follower lands;
 - centred: once, at the same step, max(0, 1 - its horizontal offset / centred_radius): every
   centimetre nearer the pad's centre pays the same, so that the touchdown point (the motors stop
@@ -60,6 +66,7 @@ class RewardInputs(NamedTuple):
     landed_now: jax.Array  # [F] 1.0 where the follower landed at this step
     crashed: jax.Array  # [] 1.0 if the episode ends in a crash at this step
     dt: float  # s, policy step
+    hover: jax.Array  # [] 1.0 while the followers' target is the hover point above their pads
 
 
 def _norm(x: jax.Array) -> jax.Array:
@@ -110,6 +117,7 @@ def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
         "proximity": (e_d < cfg.proximity_radius).astype(e_d.dtype),
         "approach": approach,
         "precision": jnp.exp(-e_d / cfg.precision_radius),
+        "tracking": x.hover * jnp.exp(-e_d / cfg.tracking_radius),
         "separation": -crowding(cfg, x.pos),
     }
     terms = {name: jnp.sum(x.flying * value) for name, value in per_step.items()}

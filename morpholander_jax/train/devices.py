@@ -64,6 +64,12 @@ def worlds_sharded(m: Mesh) -> NamedSharding:
     return NamedSharding(m, PartitionSpec(None, WORLDS))
 
 
+def laid_out(tree, sharding: NamedSharding):
+    """`tree`'s leaves placed by `sharding`, an empty leaf replicated, as the programs lay out
+    their empty outputs (and so expect them back)."""
+    return jax.tree.map(lambda x: jax.device_put(x, sharding if x.size else replicated(sharding.mesh)), tree)
+
+
 def process_folder(out: pathlib.Path) -> pathlib.Path:
     """Process 0 of a multi-host run writes the run folder; process i > 0 its own `process_i/`."""
     i = jax.process_index()

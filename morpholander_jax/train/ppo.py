@@ -42,6 +42,7 @@ from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
+from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from morpholander_jax.config import get_path, set_path
@@ -52,7 +53,7 @@ from morpholander_jax.envs.randomization import randomization_fn
 from morpholander_jax.envs.wrappers import wrap_for_training
 from morpholander_jax.train import curriculum
 from morpholander_jax.train.config import ADAPTIVE_LR_BOUNDS, BATCHED_CURRICULUM_KEYS, BATCHED_PPO_KEYS, TrainConfig
-from morpholander_jax.train.devices import WORLDS, mesh, replicated
+from morpholander_jax.train.devices import WORLDS, laid_out, mesh, replicated
 from morpholander_jax.train.networks import make_team_networks
 from morpholander_jax.train.plan import Stage, plan
 
@@ -363,7 +364,11 @@ class Trainer:
 
     def start(self, stage: int, ts: TrainState, hyper: Hyper) -> Carry:
         fn = self._sharded(functools.partial(self._start_one, stage), (P(), P()), CARRY_SPEC)
-        return self._program("start", stage, fn, (ts, hyper))(ts, hyper)
+        carry = self._program("start", stage, fn, (ts, hyper))(ts, hyper)
+        # On one device jax hands every output back replicated; laid out as CARRY_SPEC names, a
+        # fresh carry is the same program input as a restored one (train/run.py), layout included.
+        return jax.tree.map(lambda spec, part: laid_out(part, NamedSharding(self.mesh, spec)), CARRY_SPEC, carry,
+                            is_leaf=lambda x: isinstance(x, P))
 
     def _epoch_program(self, stage: int, carry: Carry, hyper: Hyper):
         fn = self._sharded(functools.partial(self._epoch_one, stage), (CARRY_SPEC, P()), (CARRY_SPEC, P()))

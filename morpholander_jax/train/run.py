@@ -39,7 +39,8 @@ from morpholander_jax.train.curriculum import stage_at
 from morpholander_jax.train.checkpoint import FORMAT, Checkpoints, Unreadable
 from morpholander_jax.train.orbax_reports import one_line
 from morpholander_jax.train.config import TrainConfig
-from morpholander_jax.train.devices import check_devices, init_distributed, process_folder, replicated, worlds_sharded
+from morpholander_jax.train.devices import (check_devices, init_distributed, laid_out, process_folder, replicated,
+                                            worlds_sharded)
 from morpholander_jax.train.interval import member
 from morpholander_jax.train.logger import RunLogger, keep_rows_until, read_metrics
 from morpholander_jax.train.loop import Position, drive
@@ -100,12 +101,8 @@ def _host(tree):
 
 
 def _device(tree, sharding):
-    """A member's host tree as a K = 1 device tree laid out by `sharding`; an empty leaf
-    replicated, as the programs lay out their empty outputs (and so expect them back)."""
-    def put(x):
-        x = np.asarray(x)[None]
-        return jax.device_put(x, sharding if x.size else replicated(sharding.mesh))
-    return jax.tree.map(put, tree)
+    """A member's host tree as a K = 1 device tree laid out by `sharding` (`laid_out`)."""
+    return laid_out(jax.tree.map(lambda x: np.asarray(x)[None], tree), sharding)
 
 
 def _member_shapes(tree):
