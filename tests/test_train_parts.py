@@ -111,6 +111,24 @@ def test_policy_branches_by_hand():
     np.testing.assert_array_equal(a[2] @ s, [-1, -2, 3, -4, -5, 6, -7, -8, 9])  # half a turn
 
 
+def _exported_locations(params, stats, F, state, **branches):
+    """The one wide MLP that export writes for these weights, normaliser and branches, and its
+    locations [n, F * 3] through the numpy policy on obs 'state' [n, F * 9]."""
+    from morpholander_jax.policy_numpy import NumpyPolicy
+    pooled = pooled_normalizer(stats, F)
+    m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
+    names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
+    mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
+    wide = branches_as_one_mlp(mlp, m, sd, **branches)
+    arrays = {"obs_mean": m, "obs_std": sd}
+    for i, (w, b) in enumerate(wide):
+        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
+    header = {"format": "morpholander-policy", "version": 1, "activation": "swish", "n_layers": len(wide),
+              "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
+    state = np.asarray(state)
+    return wide, NumpyPolicy(header, arrays).location(state.reshape(len(state), F, 9)).reshape(len(state), F * 3)
+
+
 @pytest.mark.parametrize("mirror,anchor,turns", [("x", False, 1), ("xy", False, 1), ("", True, 1), ("x", True, 1),
                                                  ("", False, 4), ("", True, 2)])
 def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, anchor, turns):
@@ -120,7 +138,6 @@ def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, an
     along the mirrored axes, or horizontally 0 when turned) the push along them is 0; anchored, an
     input with no horizontal parts gets no horizontal push (any height, vertical speed, std); and
     the one wide MLP that export writes gives the same outputs through the numpy policy."""
-    from morpholander_jax.policy_numpy import NumpyPolicy
     F = 2
     obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
     net = make_team_networks(F, (16, 8), (16,), mirror=mirror, anchor=anchor, turns=turns)(
@@ -152,27 +169,59 @@ def test_symmetric_policy_holds_its_symmetries_and_exports_as_one_mlp(mirror, an
         np.testing.assert_allclose(vertical[:, 1:F * 3:3], 0.0, atol=1e-6)
         assert np.abs(vertical[:, 2:F * 3:3]).mean() > 1e-3  # the vertical set-point is free
 
-    pooled = pooled_normalizer(stats, F)
-    m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
-    names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
-    mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
-    wide = branches_as_one_mlp(mlp, m, sd, mirror, anchor, turns)
+    wide, loc = _exported_locations(params, stats, F, s, mirror=mirror, anchor=anchor, turns=turns)
     n_b = 2 ** len(mirror) * turns * (2 if anchor else 1)
     assert [w.shape for w, _ in wide] == [(9, 16 * n_b), (16 * n_b, 8 * n_b), (8 * n_b, 6)]
-    arrays = {"obs_mean": m, "obs_std": sd}
-    for i, (w, b) in enumerate(wide):
-        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
-    header = {"format": "morpholander-policy", "version": 1, "activation": "swish", "n_layers": len(wide),
-              "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
-    loc = NumpyPolicy(header, arrays).location(np.asarray(s).reshape(64, F, 9))
-    np.testing.assert_allclose(loc.reshape(64, F * 3), out[:, :F * 3], atol=1e-5)
+    np.testing.assert_allclose(loc, out[:, :F * 3], atol=1e-5)
+
+
+def test_zoom_branches_by_hand():
+    a, w = policy_branches(anchor=True, zoom=4.0)
+    assert a.shape == (3, 9, 9) and w.shape == (3, 6, 6)
+    np.testing.assert_array_equal(np.diagonal(a, axis1=1, axis2=2),
+                                  [[1] * 9, [4, 4] + [1] * 7, [0, 0, 1] * 3])
+    np.testing.assert_array_equal(np.diagonal(w, axis1=1, axis2=2),
+                                  [[0.5] * 6, [0.5] * 6, [-1, -1, 0, 0, 0, 0]])
+    a1, w1 = policy_branches(turns=2, anchor=True)
+    a, w = policy_branches(turns=2, anchor=True, zoom=3.0)
+    assert a.shape == (6, 9, 9)
+    zoom = np.diag([3.0, 3.0] + [1.0] * 7)
+    for k in range(2):  # each turn: itself and zoomed at half weight, its anchor whole
+        np.testing.assert_array_equal(a[3 * k:3 * k + 3], [a1[2 * k], a1[2 * k] @ zoom, a1[2 * k + 1]])
+        np.testing.assert_array_equal(w[3 * k:3 * k + 3], [w1[2 * k] / 2, w1[2 * k] / 2, w1[2 * k + 1]])
+
+
+@pytest.mark.parametrize("turns", [1, 2])
+def test_zoomed_policy_is_the_mean_at_two_scales_and_exports_as_one_mlp(turns):
+    """zoom 4, anchored, on the same weights and a non-symmetric normaliser: the outputs (locations
+    and scales) are the mean of the unzoomed policy's at Delta s and at Delta s with its horizontal
+    position x 4 (the anchor's input has no horizontal part for the zoom to scale); its export is
+    one wide MLP with the same locations."""
+    F = 2
+    obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
+    nets = {z: make_team_networks(F, (16, 8), (16,), anchor=True, turns=turns, zoom=z)(
+        obs_size, F * 3, running_statistics.normalize) for z in (1.0, 4.0)}
+    params = nets[4.0].policy_network.init(jax.random.PRNGKey(0))
+    stats = running_statistics.init_state({k: jax.ShapeDtypeStruct(v, jnp.float32) for k, v in obs_size.items()})
+    stats = stats.replace(mean=dict(stats.mean, state=jax.random.normal(jax.random.PRNGKey(2), (F * 9,))),
+                          std=dict(stats.std, state=0.5 + jax.random.uniform(jax.random.PRNGKey(3), (F * 9,))))
+    s = jax.random.normal(jax.random.PRNGKey(1), (64, F * 9))
+    zoomed = s * jnp.tile(jnp.asarray([4.0, 4.0] + [1.0] * 7), F)
+
+    def out(z, x):
+        return np.asarray(nets[z].policy_network.apply(stats, params, {"state": x, "privileged_state": jnp.zeros((64, 36))}))
+
+    np.testing.assert_allclose(out(4.0, s), (out(1.0, s) + out(1.0, zoomed)) / 2, atol=1e-5)
+    assert np.abs(out(1.0, zoomed) - out(1.0, s)).mean() > 1e-3  # the zoom changes the input
+    wide, loc = _exported_locations(params, stats, F, s, anchor=True, turns=turns, zoom=4.0)
+    assert wide[0][0].shape == (9, 16 * 3 * turns)
+    np.testing.assert_allclose(loc, out(4.0, s)[:, :F * 3], atol=1e-5)
 
 
 def test_partly_symmetric_policy_is_the_plain_and_the_symmetric_mixed():
     """symmetry_weight 0.3 with quarter turns and the anchor, on the same weights and normaliser:
     0.7 of the anchored plain MLP plus 0.3 of the anchored turned average, locations and scales;
     its export is the same one wide MLP."""
-    from morpholander_jax.policy_numpy import NumpyPolicy
     F = 2
     obs_size = {"state": (F * 9,), "privileged_state": (F * 15 + 6,)}
     nets = {w: make_team_networks(F, (16, 8), (16,), anchor=True, turns=t, symmetry_weight=w)(
@@ -185,18 +234,8 @@ def test_partly_symmetric_policy_is_the_plain_and_the_symmetric_mixed():
     out = {w: np.asarray(n.policy_network.apply(stats, params, obs)) for w, n in nets.items()}
     np.testing.assert_allclose(out[0.3], 0.7 * out[0.0] + 0.3 * out[1.0], atol=1e-5)
     assert np.abs(out[1.0] - out[0.0]).mean() > 1e-3  # the two parts differ
-    pooled = pooled_normalizer(stats, F)
-    m, sd = np.asarray(pooled.mean[:9], np.float64), np.asarray(pooled.std[:9], np.float64)
-    names = sorted(params["params"], key=lambda k: int(k.rsplit("_", 1)[1]))
-    mlp = [(np.asarray(params["params"][n]["kernel"]), np.asarray(params["params"][n]["bias"])) for n in names]
-    wide = branches_as_one_mlp(mlp, m, sd, anchor=True, turns=4, symmetry_weight=0.3)
-    arrays = {"obs_mean": m, "obs_std": sd}
-    for i, (w, b) in enumerate(wide):
-        arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
-    header = {"format": "morpholander-policy", "version": 1, "activation": "swish", "n_layers": len(wide),
-              "obs_layout": list("abcdefghi"), "action_layout": list("xyz"), "action_max": 1.0}
-    loc = NumpyPolicy(header, arrays).location(np.asarray(obs["state"]).reshape(64, F, 9))
-    np.testing.assert_allclose(loc.reshape(64, F * 3), out[0.3][:, :F * 3], atol=1e-5)
+    _, loc = _exported_locations(params, stats, F, obs["state"], anchor=True, turns=4, symmetry_weight=0.3)
+    np.testing.assert_allclose(loc, out[0.3][:, :F * 3], atol=1e-5)
 
 
 def test_plan_splits_intervals_epochs_and_steps():
@@ -351,6 +390,7 @@ def test_config_json_round_trip():
     ("ppo.policy_anchor=2", "ppo.policy_anchor"),
     ("ppo.policy_turns=3", "ppo.policy_turns: must be one of 1, 2, 4"),
     ("ppo.policy_symmetry_weight=1.5", "ppo.policy_symmetry_weight: must be in"),
+    ("ppo.policy_zoom=0.5", "ppo.policy_zoom: must be >= 1"),
     ("env.task.relocated_share=-0.1", "env.task.relocated_share: must be in"),
     ("ppo.policy_turns=4 ppo.policy_mirror=x", "ppo.policy_turns: a turn by 180 degrees after a mirror is the mirror of y"),
 ])

@@ -2,8 +2,8 @@
 
 The checkpoint holds the trainer's full state; the policy is `params.policy` (brax MLP layers
 `hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
-`train.networks.pool_stats` that training uses; a mirrored, anchored or turned policy
-(`ppo.policy_mirror`, `ppo.policy_anchor`, `ppo.policy_turns`) is written as the one wider MLP of
+`train.networks.pool_stats` that training uses; a mirrored, anchored, turned or zoomed policy
+(`ppo.policy_mirror`, `_anchor`, `_turns`, `_zoom`) is written as the one wider MLP of
 `train.networks.branches_as_one_mlp`. best and latest are the best and the newest checkpoint
 whose learner restores with the policy and normaliser shapes of the run's config; each one
 skipped is named on stderr.
@@ -79,7 +79,7 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
     mlp = [(np.asarray(layers[n]["kernel"]), np.asarray(layers[n]["bias"])) for n in names]
     mlp = branches_as_one_mlp(mlp, np.asarray(mean, np.float64), np.asarray(std, np.float64),
                               cfg.ppo.policy_mirror, cfg.ppo.policy_anchor, cfg.ppo.policy_turns,
-                              cfg.ppo.policy_symmetry_weight)  # a plain MLP as it is
+                              cfg.ppo.policy_symmetry_weight, cfg.ppo.policy_zoom)  # a plain MLP as it is
     arrays = {}
     for i, (w, b) in enumerate(mlp):
         arrays[f"layer{i}_kernel"], arrays[f"layer{i}_bias"] = w, b
@@ -91,6 +91,7 @@ def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None)
         "anchor": cfg.ppo.policy_anchor,
         "turns": cfg.ppo.policy_turns,
         "symmetry_weight": cfg.ppo.policy_symmetry_weight,
+        "zoom": cfg.ppo.policy_zoom,
         "obs_layout": list(OBS_LAYOUT),
         "action_layout": list(ACTION_LAYOUT),
         "action_max": float(cfg.env.task.action_max),

@@ -60,6 +60,9 @@ class PPOConfig:
     policy_turns: int = 1
     # the share of the policy that is the mirrored / turned average; the rest is the plain MLP
     policy_symmetry_weight: float = 1.0
+    # > 1: the policy is the mean of the MLP at Delta s and at its horizontal position times this,
+    # (1 + zoom) / 2 times the MLP's gain near the target (train/networks.py)
+    policy_zoom: float = 1.0
     max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):
@@ -79,6 +82,7 @@ class PPOConfig:
         require(self.policy_init_scale > 0, "policy_init_scale", f"must be > 0, got {self.policy_init_scale}")
         require(0 <= self.policy_symmetry_weight <= 1, "policy_symmetry_weight",
                 f"must be in [0, 1], got {self.policy_symmetry_weight}")
+        require(self.policy_zoom >= 1, "policy_zoom", f"must be >= 1 (1: no zoom), got {self.policy_zoom}")
         require(self.policy_turns in POLICY_TURNS, "policy_turns",
                 f"must be one of {', '.join(map(str, POLICY_TURNS))}, got {self.policy_turns}")
         require(self.policy_turns == 1 or not self.policy_mirror, "policy_turns",

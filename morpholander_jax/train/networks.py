@@ -34,7 +34,14 @@ training approach of the paper's layout comes from +x, so a plain MLP lines up a
 as fast as along x, and `relocated`, whose glide takes any direction, trails by that (docs/training.md).
 Turns do not compose with a mirror (a 180 degree turn after the x mirror is the y mirror).
 
-Mirror, turns and anchor compose as branches: the policy is (loc, scale) = sum_b W_b mlp(A_b s)
+Zoomed policy (`zoom` z > 1): the mean of the MLP at Delta s and at Delta s with its horizontal
+position times z, loc(s) = (loc_mlp(s) + loc_mlp(Z s)) / 2. The plain MLP's set-point is close to
+linear in the last 10 cm (a gain of 1.5-2.5 m/s per m: the observation normaliser scales Delta x
+by the whole approach's spread), so a `relocated` follower trails the gliding pad by its speed
+over that gain; zoomed, the same weights set (1 + z) / 2 times that gain near the target, while
+far from it the zoomed half saturates toward the target.
+
+Mirror, turns, anchor and zoom compose as branches: the policy is (loc, scale) = sum_b W_b mlp(A_b s)
 (`policy_branches`), written as one MLP B times as wide.
 """
 from __future__ import annotations
@@ -86,30 +93,45 @@ def symmetry_group(mirror: str = "", turns: int = 1) -> np.ndarray:
 VERTICAL_ONLY = np.diag([0.0, 0.0, 1.0] * 3)  # [9, 9] zeroes an observation's horizontal parts
 
 
+def zoom_map(zoom: float) -> np.ndarray:
+    """[9, 9] scales an observation's horizontal position by `zoom` (velocity, acceleration kept)."""
+    return np.diag([zoom, zoom] + [1.0] * 7)
+
+
 def policy_branches(mirror: str = "", anchor: bool = False, turns: int = 1,
-                    symmetry_weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                    symmetry_weight: float = 1.0, zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The policy as a sum of branches, (loc, scale) = sum_b W_b mlp(A_b s): (A [B, 9, 9], W [B, 6, 6]).
     Symmetry (`symmetry_group`): one branch per group element g, A = g on position, velocity and
     acceleration alike, W = (g^-1 on the locations, |g^-1| on the scales) / |G|, so that
     loc(g s) = g loc(s) and each scale follows its axis. symmetry_weight w < 1 keeps 1 - w of the
     plain MLP beside w of that average (the identity's branch weighs 1 - w + w / |G|): a prior
     toward the symmetry, not a constraint. Anchor: each branch also subtracts its horizontal
-    locations at the input with its horizontal parts zeroed. The plain MLP is the one branch (I, I)."""
+    locations at the input with its horizontal parts zeroed. Zoom z != 1: each symmetry branch
+    splits in two of half its weight, at A and at A Z (`zoom_map`); the anchor's branch, on an input
+    without horizontal parts that Z leaves as it is, keeps the whole weight. The plain MLP is the
+    one branch (I, I)."""
     A, W = [], []
     group = symmetry_group(mirror, turns)
     for i, g in enumerate(group):
         back = g.T  # g^-1: every element is orthogonal
         share = symmetry_weight / len(group) + (1.0 - symmetry_weight) * (i == 0)
-        A.append(np.kron(np.eye(3), g))
-        W.append(np.block([[back, np.zeros((3, 3))], [np.zeros((3, 3)), np.abs(back)]]) * share)
+        a = np.kron(np.eye(3), g)
+        w = np.block([[back, np.zeros((3, 3))], [np.zeros((3, 3)), np.abs(back)]]) * share
+        if zoom == 1.0:
+            A.append(a)
+            W.append(w)
+        else:
+            A += [a, a @ zoom_map(zoom)]
+            W += [w / 2, w / 2]
         if anchor:
-            A.append(A[-1] @ VERTICAL_ONLY)
-            W.append(-np.diag([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]) @ W[-1])
+            A.append(a @ VERTICAL_ONLY)
+            W.append(-np.diag([1.0, 1.0, 0.0, 0.0, 0.0, 0.0]) @ w)
     return np.stack(A), np.stack(W)
 
 
 def branches_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror: str = "",
-                        anchor: bool = False, turns: int = 1, symmetry_weight: float = 1.0) -> list:
+                        anchor: bool = False, turns: int = 1, symmetry_weight: float = 1.0,
+                        zoom: float = 1.0) -> list:
     """The policy of `layers` [(kernel [in, out], bias [out])] (the last gives 3 locs, then 3
     scales) under the normaliser (mean, std) [9] with the branches of `policy_branches`, as one
     plain MLP on the same normalised input n = (s - mean) / std: branch b reads A_b s normalised,
@@ -117,7 +139,7 @@ def branches_as_one_mlp(layers: list, mean: np.ndarray, std: np.ndarray, mirror:
     so its first layer is M_b^T times the kernel, with that shift in its bias; the hidden layers
     are block-diagonal; the last sums the branches' outputs mapped by W_b. Same activations; B
     times the hidden widths."""
-    A, W = policy_branches(mirror, anchor, turns, symmetry_weight)
+    A, W = policy_branches(mirror, anchor, turns, symmetry_weight, zoom)
     n_b = len(A)
     layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
     if n_b == 1:
@@ -159,16 +181,16 @@ def pooled_normalizer(params, n_followers: int):
 def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64),
                        value_hidden: Sequence[int] = (256, 256), activation=linen.swish, noise_scale: float = 1.0,
                        init_scale: float = 1.0, mirror: str = "", anchor: bool = False, turns: int = 1,
-                       symmetry_weight: float = 1.0):
+                       symmetry_weight: float = 1.0, zoom: float = 1.0):
     """A brax `network_factory` for the shared follower policy and a privileged critic.
     noise_scale multiplies the policy's action std (brax's `var_scale`; its initial std before
     the tanh is about 0.69 x noise_scale). init_scale multiplies the policy's output layer at
     initialisation: near 0, the untrained policy's mean set-point is near 0 (hover where it is)
     and its std the same for every input. mirror: the axes of the mirrored policy, anchor: the
     anchored policy, turns: the turned policy, symmetry_weight: the share of the mirrored / turned
-    average (module docstring); "", False and 1: a plain MLP."""
+    average, zoom: the zoomed policy (module docstring); "", False, 1, 1 and 1: a plain MLP."""
     in_maps, out_maps = (jnp.asarray(v, jnp.float32)  # [B, 9, 9], [B, 6, 6]
-                         for v in policy_branches(mirror, anchor, turns, symmetry_weight))
+                         for v in policy_branches(mirror, anchor, turns, symmetry_weight, zoom))
     # maps without off-diagonal entries (no turns) act as elementwise factors: the same program, to
     # the last bit, as a policy built from factors, so that a run reproduces its earlier results
     diagonal = turns == 1
@@ -191,7 +213,7 @@ def make_team_networks(n_followers: int, policy_hidden: Sequence[int] = (64, 64)
             if len(in_maps) == 1:
                 x = preprocess_observations_fn(state, norm)
                 return mlp.apply(policy_params, x.reshape(x.shape[:-1] + (F, OBS_PER_FOLLOWER)))
-            if diagonal:  # mirrors and the anchor: factors, elementwise
+            if diagonal:  # mirrors, the anchor and the zoom: factors, elementwise
                 factors = jnp.tile(jnp.diagonal(in_maps, axis1=1, axis2=2), (1, F))  # [B, F * 9]
                 x = jax.vmap(lambda g: preprocess_observations_fn(state * g, norm))(factors)  # [B, ..., F * 9]
             else:

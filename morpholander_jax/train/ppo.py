@@ -182,7 +182,8 @@ class Trainer:
         self.network = make_team_networks(env0.n_followers, p.policy_hidden, p.value_hidden,
                                           noise_scale=p.noise_scale, init_scale=p.policy_init_scale,
                                           mirror=p.policy_mirror, anchor=p.policy_anchor,
-                                          turns=p.policy_turns, symmetry_weight=p.policy_symmetry_weight)(
+                                          turns=p.policy_turns, symmetry_weight=p.policy_symmetry_weight,
+                                          zoom=p.policy_zoom)(
             env0.observation_size, env0.action_size, preprocess_observations_fn=normalize)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         self._obs_specs = {k: specs.Array(v, jnp.dtype("float32")) for k, v in env0.observation_size.items()}
