@@ -25,18 +25,21 @@ OBS = {"state": (F * 9,), "privileged_state": (F * 15 + 2,)}
 
 def fake_run(run: pathlib.Path, seed: int = 0, env_steps: int = 12345) -> tuple[TrainConfig, TrainState, object]:
     """A run folder holding config.json and one checkpoint (no evaluation) of a fresh TrainState
-    with a non-trivial (per-follower different) observation normaliser. Returns (cfg, state, nets)."""
+    with a non-trivial (per-follower different) observation normaliser and a policy average
+    unlike the trained policy (export must read the average). Returns (cfg, state, nets)."""
     cfg = TrainConfig()
     nets = make_team_networks(F, cfg.ppo.policy_hidden, cfg.ppo.value_hidden)(
         OBS, F * 3, preprocess_observations_fn=running_statistics.normalize)
-    k_pol, k_val, k_obs = jax.random.split(jax.random.PRNGKey(seed), 3)
+    k_pol, k_val, k_obs, k_avg = jax.random.split(jax.random.PRNGKey(seed), 4)
     params = ppo_losses.PPONetworkParams(policy=nets.policy_network.init(k_pol), value=nets.value_network.init(k_val))
     norm = running_statistics.init_state({k: specs.Array(v, jnp.dtype("float32")) for k, v in OBS.items()})
     scale = jnp.linspace(0.2, 3.0, F * 9)
     batch = {"state": 0.5 + scale * jax.random.normal(k_obs, (256, F * 9)),
              "privileged_state": jax.random.normal(k_obs, (256, F * 15 + 2))}
     norm = running_statistics.update(norm, batch)
-    state = TrainState(optimizer_state=optax.adam(1e-3).init(params), params=params, normalizer_params=norm,
+    state = TrainState(optimizer_state=optax.adam(1e-3).init(params), params=params,
+                       policy_average=nets.policy_network.init(k_avg),
+                       normalizer_params=norm,
                        env_steps=types.UInt64(hi=jnp.uint32(0), lo=jnp.uint32(env_steps)),
                        learning_rate=jnp.float32(cfg.ppo.learning_rate))
     run.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,7 @@ import stat
 import subprocess
 import sys
 
+import flax
 import jax
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from morpholander_jax import policy_numpy
 from morpholander_jax.cli import main
 from morpholander_jax.evaluate.rollout import architecture, policy_apply, policy_params
 from morpholander_jax.export import export_run
+from morpholander_jax.export.from_run import check_policy_state, policy_from_state
 from morpholander_jax.policy_numpy import NumpyPolicy, PolicyFileError
 from c_harness import needs_cc, policy_exe, run_policy
 from policy_fixtures import F, fake_run, linear_policy
@@ -40,7 +42,7 @@ def test_numpy_matches_brax_deterministic_policy(exported):
     run, cfg, state, nets, out = exported
     policy = NumpyPolicy.load(out)
     obs = _obs()
-    act = make_inference_fn(nets)((state.normalizer_params, state.params.policy), deterministic=True)
+    act = make_inference_fn(nets)((state.normalizer_params, state.policy_average), deterministic=True)
     ref = np.asarray(act({"state": obs, "privileged_state": np.zeros((len(obs), F * 15 + 2), np.float32)},
                          jax.random.PRNGKey(0))[0]) * cfg.env.task.action_max
     mine = policy.act(obs.reshape(-1, F, 9)).reshape(len(obs), F * 3)
@@ -48,6 +50,22 @@ def test_numpy_matches_brax_deterministic_policy(exported):
     assert np.std(ref) > 0.05  # the check is not between two constant outputs
     one = policy.act(obs[0, :9])  # a single follower
     assert one.shape == (3,) and np.allclose(one, mine[0, :3], atol=1e-12)
+
+
+def test_a_checkpoint_without_a_moving_average_exports_its_trained_policy(exported):
+    """Checkpoints of format < 4 hold no policy_average: their trained policy is what they evaluated."""
+    _, cfg, state, _, _ = exported
+    old = flax.serialization.to_state_dict(jax.device_get(state))
+    del old["policy_average"]
+    check_policy_state(old, cfg)
+    _, arrays = policy_from_state(old, cfg)
+    trained = np.asarray(state.params.policy["params"]["hidden_1"]["kernel"], np.float32)
+    assert np.array_equal(arrays["layer1_kernel"].astype(np.float32), trained)
+    _, arrays = policy_from_state(flax.serialization.to_state_dict(jax.device_get(state)), cfg)
+    assert not np.allclose(arrays["layer1_kernel"], trained)
+    del old["params"]["policy"]["params"]["hidden_2"]
+    with pytest.raises(ValueError, match="params/policy/params/hidden_2/kernel is missing"):
+        check_policy_state(old, cfg)
 
 
 def test_header_records_source_and_layout(exported):

@@ -113,12 +113,12 @@ def _distance(a, b):
     return float(np.sqrt(sum(np.sum((x - y) ** 2) for x, y in zip(_leaves(a), _leaves(b)))))
 
 
-# 4 members: hold stage for none or half of the run x 2 draws of learning rate, velocity weight and
-# the air starts' change over the land stage; every member's start distance shrinks by 0.3 m
+# 4 members: hold stage for none or half of the run x 2 draws of learning rate, velocity weight,
+# the air starts' change over the land stage and the policy's moving average; every member's start distance shrinks by 0.3 m
 SWEPT = SweepConfig(base=override(TINY, ["curriculum.start_distance_change=-0.3", "env.task.hold_radius=0.2"]),
                     grid=("curriculum.hold_fraction=0,0.5",),
                     random=("ppo.learning_rate=loguniform(3e-4,1e-3)", "env.reward.velocity=uniform(0.2,0.5)",
-                            "curriculum.air_start_fraction_change=uniform(-0.3,0.3)"),
+                            "curriculum.air_start_fraction_change=uniform(-0.3,0.3)", "ppo.policy_ema=uniform(0.5,0.9)"),
                     samples=2, seeds=1, protocol=PROTOCOL, compare_sequential=True)
 
 
@@ -140,7 +140,7 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
     assert len(log) == 1 and log[0]["members"] == ["m000", "m001", "m002", "m003"] and log[0]["speedup"] > 0
     text = (out / "sweep.csv").read_text().splitlines()
     assert text[0].startswith("member,curriculum.hold_fraction,ppo.learning_rate,env.reward.velocity,"
-                              "curriculum.air_start_fraction_change,seed,even_shift_cm,even_success,even_crashes,"
+                              "curriculum.air_start_fraction_change,ppo.policy_ema,seed,even_shift_cm,even_success,even_crashes,"
                               "even_crash_rate") and len(text) == 5
     values = [v for v, _ in members(sweep)]
     assert values[3]["curriculum.hold_fraction"] == "0.5" and values[0]["ppo.learning_rate"] != values[1]["ppo.learning_rate"]
@@ -148,8 +148,15 @@ def test_sweep_trains_all_members_in_one_group_and_writes_the_tables(swept):
     assert (out / "sweep.png").stat().st_size > 0 and (out / "curves.png").stat().st_size > 0
     for m, v in (("m000", values[0]), ("m003", values[3])):
         assert (out / "members" / m / "eval" / "results.json").is_file()
-        header = run_policy(out / "members" / m).header["env_config"]
-        assert header["reward"]["velocity"] == float(v["env.reward.velocity"])
+        policy = run_policy(out / "members" / m)
+        assert policy.header["env_config"]["reward"]["velocity"] == float(v["env.reward.velocity"])
+        # the exported policy is the member's moving average, not its last trained weights
+        ck = Checkpoints(out / "members" / m / "checkpoints", read_only=True)
+        state = ck.restore(policy.header["source"]["checkpoint"])
+        ck.close()
+        kernel = policy.layers[1][0]
+        assert np.array_equal(kernel, np.asarray(state["policy_average"]["params"]["hidden_1"]["kernel"], np.float64))
+        assert not np.allclose(kernel, state["params"]["policy"]["params"]["hidden_1"]["kernel"])
     # the hold stage is each member's own: half the run for m002 and m003, none for m000 and m001
     stages = {m: [json.loads(t)["stage"] for t in (out / "members" / m / "metrics.jsonl").read_text().splitlines()]
               for m in ("m000", "m002")}

@@ -21,7 +21,7 @@ from morpholander_jax.train.eval_summary import landing_score_cm, summarize
 from morpholander_jax.train.networks import (branches_as_one_mlp, make_team_networks, mirror_signs, policy_branches,
                                              pooled_normalizer, symmetry_group, turn_matrices)
 from morpholander_jax.train.plan import eval_steps, plan, total_env_steps
-from morpholander_jax.train.ppo import adaptive_kl, linear_decay
+from morpholander_jax.train.ppo import adaptive_kl, linear_decay, moving_average
 
 
 def _networks(F=2):
@@ -321,6 +321,25 @@ def test_learning_rate_schedules_by_hand():
     assert float(linear_decay(jnp.float32(1e-3), steps(3 << 31), 1 << 33)) == pytest.approx(2.5e-4)
 
 
+def test_policy_moving_average_by_hand():
+    """Decay 0 is the trained weights; with 0.5, update 0 drops the initial weights, update 1
+    averages the first two alike, then each new one weighs 1/2; the average is leaf by leaf."""
+    tree = lambda a, b: {"w": jnp.float32(a), "b": {"x": jnp.float32(b)}}  # noqa: E731
+    init, p0, p1, p2 = tree(100.0, -100.0), tree(1.0, 2.0), tree(3.0, 6.0), tree(5.0, 10.0)
+    assert moving_average(init, p2, jnp.float32(0.0), jnp.float32(7.0)) == p2
+    avg = init
+    for n, p in enumerate((p0, p1, p2)):
+        avg = moving_average(avg, p, jnp.float32(0.5), jnp.float32(n))
+        if n == 0:
+            assert avg == p0
+    # (1 + 3) / 2 = 2, then 0.5 * 2 + 0.5 * 5 = 3.5; (2 + 6) / 2 = 4, then 7
+    assert float(avg["w"]) == pytest.approx(3.5) and float(avg["b"]["x"]) == pytest.approx(7.0)
+    # decay 0.9 after 3 updates: d = min(0.9, 3/4) = 0.75
+    assert float(moving_average(tree(4.0, 0.0), tree(8.0, 0.0), jnp.float32(0.9), jnp.float32(3.0))["w"]) == 5.0
+    assert float(moving_average(tree(4.0, 0.0), tree(8.0, 0.0), jnp.float32(0.9), jnp.float32(99.0))["w"]) \
+        == pytest.approx(4.4)
+
+
 def test_checkpoints_keep_the_latest_and_the_best(tmp_path):
     """The best is kept past `keep`; it ranks by stage, then landed, then the landing score."""
     ck = Checkpoints(tmp_path / "c", keep=2)
@@ -391,6 +410,7 @@ def test_config_json_round_trip():
     ("ppo.policy_turns=3", "ppo.policy_turns: must be one of 1, 2, 4"),
     ("ppo.policy_symmetry_weight=1.5", "ppo.policy_symmetry_weight: must be in"),
     ("ppo.policy_zoom=0.5", "ppo.policy_zoom: must be >= 1"),
+    ("ppo.policy_ema=1", "ppo.policy_ema: must be in"),
     ("env.task.relocated_share=-0.1", "env.task.relocated_share: must be in"),
     ("ppo.policy_turns=4 ppo.policy_mirror=x", "ppo.policy_turns: a turn by 180 degrees after a mirror is the mirror of y"),
 ])

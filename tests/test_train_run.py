@@ -182,6 +182,10 @@ def test_best_checkpoint_is_the_best_evaluation(run_a):
                                           "landing_score_cm": r["eval/landing_score_cm"]}}), r["step"]) for r in rows]
     ck = Checkpoints(out / "checkpoints")
     assert ck.best_step() == max(ranked)[1]
+    for step in ck.steps():  # ppo.policy_ema 0: the evaluated, exported policy is the trained one
+        state = ck.restore(step)
+        average, trained = jax.tree.leaves(state["policy_average"]), jax.tree.leaves(state["params"]["policy"])
+        assert len(average) == len(trained) > 0 and all(np.array_equal(a, b) for a, b in zip(average, trained))
     ck.close()
 
 
@@ -331,14 +335,15 @@ def test_resume_and_export_skip_checkpoints_that_do_not_restore(run_a, tmp_path,
     ck = Checkpoints(ckdir, read_only=True)
     state, meta = ck.restore(STEPS[-2]), ck.meta(STEPS[-2])
     ck.close()
-    layer = state["params"]["policy"]["params"]["hidden_0"]
-    layer["kernel"], layer["bias"] = layer["kernel"][:, :32], layer["bias"][:32]
+    for policy in (state["params"]["policy"], state["policy_average"]):
+        layer = policy["params"]["hidden_0"]
+        layer["kernel"], layer["bias"] = layer["kernel"][:, :32], layer["bias"][:32]
     shutil.rmtree(ckdir / str(STEPS[-2]))
     ck = Checkpoints(ckdir, keep=len(STEPS))
     ck.save(STEPS[-2], state, {k: v for k, v in meta.items() if k not in ("format", "env_steps", "env_saved")})
     ck.close()
     skipped = [f"{ckdir.resolve() / str(STEPS[-1])} does not restore: meta: JSONDecodeError",
-               f"{ckdir.resolve() / str(STEPS[-2])} is not this run's: params/policy/params/hidden_0/kernel is [9, 32], "
+               f"{ckdir.resolve() / str(STEPS[-2])} is not this run's: policy_average/params/hidden_0/kernel is [9, 32], "
                "the run's config makes [9, 64]"]
 
     done = _cli("--run", str(out), "--out", str(tmp_path / "p.npz"), "--no-onnx", "--checkpoint", "latest",

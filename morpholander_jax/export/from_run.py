@@ -1,6 +1,8 @@
 """A run folder's best, latest or chosen checkpoint -> the policy `.npz` of `policy_numpy`.
 
-The checkpoint holds the trainer's full state; the policy is `params.policy` (brax MLP layers
+The checkpoint holds the trainer's full state; the policy is `policy_average` (the moving
+average of the trained `params.policy` that training evaluates, `ppo.policy_ema`; in checkpoints
+of format < 4, `params.policy`; brax MLP layers
 `hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
 `train.networks.pool_stats` that training uses; a mirrored, anchored, turned or zoomed policy
 (`ppo.policy_mirror`, `_anchor`, `_turns`, `_zoom`) is written as the one wider MLP of
@@ -22,6 +24,21 @@ from morpholander_jax.train.checkpoint import Checkpoints, Unreadable
 from morpholander_jax.train.config import TrainConfig
 from morpholander_jax.train.networks import ACT_PER_FOLLOWER, OBS_PER_FOLLOWER, branches_as_one_mlp, pool_stats
 
+# where a checkpoint's state holds the exported policy's layers; checkpoints of format < 4 have no
+# average, and their trained policy is the one they evaluated
+POLICY, POLICY_BEFORE_AVERAGE = "policy_average/params", "params/policy/params"
+
+
+def policy_root(state: dict) -> str:
+    """The path of the exported policy's layers in `state` (orbax's nested dicts)."""
+    return POLICY if isinstance(state, dict) and "policy_average" in state else POLICY_BEFORE_AVERAGE
+
+
+def _node(tree, path: str):
+    for key in path.split("/"):
+        tree = tree.get(key) if isinstance(tree, dict) else None
+    return tree
+
 
 def load_run_config(run: pathlib.Path) -> TrainConfig:
     path = pathlib.Path(run) / "config.json"
@@ -33,14 +50,14 @@ def load_run_config(run: pathlib.Path) -> TrainConfig:
         raise ValueError(f"{path}: unreadable run config ({e})") from None
 
 
-def policy_layout(cfg: TrainConfig) -> dict:
-    """name -> shape of what export reads of a learner of `cfg`: the policy's layers and the
-    normaliser of obs['state']."""
+def policy_layout(cfg: TrainConfig, root: str = POLICY) -> dict:
+    """name -> shape of what export reads of a learner of `cfg`: the policy's layers (under
+    `root`) and the normaliser of obs['state']."""
     sizes = [OBS_PER_FOLLOWER, *cfg.ppo.policy_hidden, 2 * ACT_PER_FOLLOWER]
     out = {}
     for i, (n_in, n_out) in enumerate(zip(sizes, sizes[1:])):
-        out[f"params/policy/params/hidden_{i}/kernel"] = (n_in, n_out)
-        out[f"params/policy/params/hidden_{i}/bias"] = (n_out,)
+        out[f"{root}/hidden_{i}/kernel"] = (n_in, n_out)
+        out[f"{root}/hidden_{i}/bias"] = (n_out,)
     if cfg.ppo.normalize_observations:
         F = cfg.env.system.n_followers
         out.update({f"normalizer_params/{k}/state": (F * OBS_PER_FOLLOWER,) for k in ("mean", "std")})
@@ -50,16 +67,15 @@ def policy_layout(cfg: TrainConfig) -> dict:
 def check_policy_state(state: dict, cfg: TrainConfig) -> None:
     """ValueError naming the first policy or normaliser array of `state` (orbax's nested dicts)
     missing or not of `cfg`'s shape, or a policy layer that `cfg` has not."""
-    layers = state.get("params", {}).get("policy", {}).get("params", {}) if isinstance(state, dict) else {}
-    expected = policy_layout(cfg)
-    extra = sorted(set(layers) - {n.split("/")[3] for n in expected if n.startswith("params/")})
+    root = policy_root(state)
+    layers = _node(state, root) or {}
+    expected = policy_layout(cfg, root)
+    extra = sorted(set(layers) - {n.rsplit("/", 2)[1] for n in expected if n.startswith(root)})
     if extra:
-        raise ValueError(f"params/policy/params/{extra[0]} is not a layer of the run's config "
+        raise ValueError(f"{root}/{extra[0]} is not a layer of the run's config "
                          f"(policy_hidden {list(cfg.ppo.policy_hidden)})")
     for name, shape in expected.items():
-        node = state
-        for key in name.split("/"):
-            node = node.get(key) if isinstance(node, dict) else None
+        node = _node(state, name)
         if node is None:
             raise ValueError(f"{name} is missing")
         if tuple(np.shape(node)) != shape:
@@ -68,7 +84,7 @@ def check_policy_state(state: dict, cfg: TrainConfig) -> None:
 
 def policy_from_state(state: dict, cfg: TrainConfig, source: dict | None = None) -> tuple[dict, dict]:
     """(header, arrays) of `policy_numpy` from a TrainingState as nested dicts (orbax's restore)."""
-    layers = state["params"]["policy"]["params"]
+    layers = _node(state, policy_root(state))
     names = sorted(layers, key=lambda k: int(k.rsplit("_", 1)[1]))
     F = cfg.env.system.n_followers
     if cfg.ppo.normalize_observations:

@@ -30,9 +30,10 @@ import orbax.checkpoint as ocp
 from morpholander_jax.train.orbax_reports import drop_late_reports, one_line, quiet, write_error
 
 # 1: the learner and position only; 2: `stage` the plan's, worlds without their episode's stage
-# (both exportable, not resumable); 3: `stage` the curriculum's (envs.STAGES index)
-FORMAT = 3
-READABLE = (1, 2, FORMAT)
+# (both exportable, not resumable); 3: `stage` the curriculum's (envs.STAGES index); 4: the
+# learner holds its policy's moving average (train/ppo.py `TrainState.policy_average`)
+FORMAT = 4
+READABLE = (1, 2, 3, FORMAT)
 SELECTIONS = ("best", "latest")
 
 

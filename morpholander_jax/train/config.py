@@ -63,6 +63,10 @@ class PPOConfig:
     # > 1: the policy is the mean of the MLP at Delta s and at its horizontal position times this,
     # (1 + zoom) / 2 times the MLP's gain near the target (train/networks.py)
     policy_zoom: float = 1.0
+    # the policy evaluated, kept as best and exported is the exponential moving average of the
+    # trained one, this decay per training step (0: the trained weights themselves; the first
+    # 1 / (1 - decay) training steps are averaged alike: train/ppo.py `moving_average`)
+    policy_ema: float = 0.0
     max_devices_per_host: int = 0  # 0: the most local devices that split the worlds and batches evenly
 
     def validate(self):
@@ -83,6 +87,7 @@ class PPOConfig:
         require(0 <= self.policy_symmetry_weight <= 1, "policy_symmetry_weight",
                 f"must be in [0, 1], got {self.policy_symmetry_weight}")
         require(self.policy_zoom >= 1, "policy_zoom", f"must be >= 1 (1: no zoom), got {self.policy_zoom}")
+        require(0 <= self.policy_ema < 1, "policy_ema", f"must be in [0, 1) (0: no average), got {self.policy_ema}")
         require(self.policy_turns in POLICY_TURNS, "policy_turns",
                 f"must be one of {', '.join(map(str, POLICY_TURNS))}, got {self.policy_turns}")
         require(self.policy_turns == 1 or not self.policy_mirror, "policy_turns",
@@ -162,7 +167,7 @@ class TrainConfig:
 
 # Keys a sweep trains batched (train/ppo.py `Hyper`): numbers that enter the traced program only.
 BATCHED_PPO_KEYS = ("learning_rate", "desired_kl", "entropy_cost", "discounting", "gae_lambda", "clipping_epsilon",
-                    "reward_scaling", "max_grad_norm")
+                    "reward_scaling", "max_grad_norm", "policy_ema")
 # the start curriculum: the stage boundary, and the start geometry at the land stage's start and its change
 BATCHED_CURRICULUM_KEYS = ("curriculum.hold_fraction", "env.task.air_start_fraction",
                            "curriculum.air_start_fraction_change", "env.task.start_distance",

@@ -16,9 +16,10 @@ layouts fails instead of recompiling; every curriculum stage runs in the same pr
       each `unrolls` x (a new pool of fresh starts, of the step's curriculum, then
       `generate_unroll` of unroll_length steps), the normaliser update,
       num_updates_per_batch passes of num_minibatches minibatches (GAE inside brax's
-      `compute_ppo_loss`), clipped adam; the carry is donated
+      `compute_ppo_loss`), clipped adam, then the policy's moving average (ppo.policy_ema);
+      the carry is donated
   evaluate(stage, train, hyper) -> per-world episode sums [K, num_eval_envs]: one episode of
-      the deterministic policy on the member's evaluation worlds (the same worlds and keys at
+      the deterministic averaged policy on the member's evaluation worlds (the same worlds and keys at
       every evaluation; the starts are the learner's curriculum stage's, never in the air)
 Inside `jax.shard_map` over the mesh axis WORLDS every device steps its slice of the worlds;
 gradients and the normaliser's statistics are averaged over the axis, so parameters stay
@@ -77,9 +78,12 @@ class Hyper:
 
 @struct.dataclass
 class TrainState:
-    """The learner: saved as a checkpoint's `state` (export reads params and normaliser)."""
+    """The learner: saved as a checkpoint's `state` (export reads policy_average and normaliser)."""
     optimizer_state: Any
     params: ppo_losses.PPONetworkParams
+    # the policy that is evaluated, checkpointed as best and exported: the exponential moving
+    # average of params.policy over training steps (ppo.policy_ema; at 0 it is params.policy)
+    policy_average: Any
     normalizer_params: running_statistics.RunningStatisticsState
     env_steps: types.UInt64
     learning_rate: jax.Array  # [] the next update's (ppo.learning_rate_schedule)
@@ -154,6 +158,14 @@ def _steps(env_steps: types.UInt64) -> jax.Array:
 def linear_decay(lr0: jax.Array, env_steps: types.UInt64, num_timesteps: int) -> jax.Array:
     """lr0 falling linearly to 0 at num_timesteps env steps."""
     return lr0 * jnp.clip(1.0 - _steps(env_steps) / float(num_timesteps), 0.0, 1.0)
+
+
+def moving_average(average, params, decay: jax.Array, updates: jax.Array):
+    """The average after `updates` earlier ones, leaf by leaf: d * average + (1 - d) * params with
+    d = min(decay, updates / (updates + 1)), so that the first 1 / (1 - decay) updates are averaged
+    alike and the untrained weights drop out at the first (decay 0: params exactly)."""
+    d = jnp.minimum(decay, updates / (updates + 1.0))
+    return jax.tree.map(lambda a, x: d * a + (1.0 - d) * x, average, params)
 
 
 def _episode_sums(data: types.Transition) -> dict:
@@ -241,6 +253,7 @@ class Trainer:
         params = ppo_losses.PPONetworkParams(policy=self.network.policy_network.init(k.policy),
                                              value=self.network.value_network.init(k.value))
         return TrainState(optimizer_state=_optimizer(hyper.ppo["max_grad_norm"]).init(params), params=params,
+                          policy_average=params.policy,
                           normalizer_params=running_statistics.init_state(self._obs_specs, std_eps=jnp.float32(0.0)),
                           env_steps=types.UInt64(hi=jnp.zeros((), jnp.uint32), lo=jnp.zeros((), jnp.uint32)),
                           learning_rate=hyper.ppo["learning_rate"])
@@ -310,6 +323,8 @@ class Trainer:
                 functools.partial(sgd, data=data, normalizer=normalizer),
                 (ts.optimizer_state, ts.params, lr, key_sgd), None, length=p.num_updates_per_batch)
             ts = TrainState(optimizer_state=opt_state, params=params, normalizer_params=normalizer,
+                            policy_average=moving_average(ts.policy_average, params.policy, h["policy_ema"],
+                                                           _steps(ts.env_steps) / self.env_steps_per_training_step),
                             env_steps=ts.env_steps + self.env_steps_per_training_step, learning_rate=lr)
             metrics = jax.tree.map(jnp.mean, metrics)
             metrics.update(_episode_sums(data))
@@ -326,7 +341,7 @@ class Trainer:
         k_worlds, k_starts = jax.random.split(_keys(hyper.seed).eval)
         env = self._eval_env(stage, hyper, jax.random.split(k_worlds, p.num_eval_envs), ts.env_steps)
         state = env.reset(self._local(jax.random.split(k_starts, p.num_eval_envs)))
-        policy = self.make_policy((ts.normalizer_params, ts.params.policy, ts.params.value),
+        policy = self.make_policy((ts.normalizer_params, ts.policy_average, ts.params.value),
                                   deterministic=p.deterministic_eval)
 
         def step(s, key):
