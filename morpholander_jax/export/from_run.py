@@ -2,9 +2,9 @@
 
 The checkpoint holds the trainer's full state; the policy is `policy_average` (the moving
 average of the trained `params.policy` that training evaluates, `ppo.policy_ema`; in checkpoints
-of format < 4, `params.policy`; brax MLP layers
-`hidden_0..n`) and the normaliser of obs['state'] [F * 9], pooled over followers by the same
-`train.networks.pool_stats` that training uses; a mirrored, anchored, turned or zoomed policy
+of format < 4, `params.policy`; brax MLP layers `hidden_0..n`) and the normaliser of
+obs['state'] [F * 9], pooled over followers by the same `train.networks.pool_stats` that training
+uses; a mirrored, anchored, turned or zoomed policy
 (`ppo.policy_mirror`, `_anchor`, `_turns`, `_zoom`) is written as the one wider MLP of
 `train.networks.branches_as_one_mlp`. best and latest are the best and the newest checkpoint
 whose learner restores with the policy and normaliser shapes of the run's config; each one
