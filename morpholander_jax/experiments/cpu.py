@@ -9,6 +9,12 @@ horizontally on its target and still. A plain MLP trained from the paper's layou
 toward +x right above its pad, which drifts `relocated` followers 3-9 cm; anchored, seeds 0-2
 land and crash less (docs/decisions.md).
 
+The policy evaluated, kept as best and exported is the moving average of the trained
+policy's weights (`ppo.policy_ema=0.97`, about the last 33 training steps): the trained policy
+swings between landing and crashing from one training step to the next, and on seeds 0-2 (one
+2-core machine) the average lands `even` 23 / 29 / 30 of 32 with 1 / 2 / 1 of 16 trials crashed
+where the trained policy lands 11 / 13 / 25 with 4 / 11 / 3 (docs/decisions.md).
+
 One curriculum stage (land; 30 % of its episodes start hovering near the pad,
 `env.task.air_start_fraction` of the `even` and `uneven` ones). Every stage runs in one compiled program, so a hold stage
 would cost no compilation; `make sweep` compares hold stages and air-start schedules. Few
@@ -34,4 +40,5 @@ CONFIG = override(TrainConfig(), [
     "ppo.num_eval_envs=16",
     "ppo.learning_rate=1e-3",
     "ppo.policy_anchor=true",
+    "ppo.policy_ema=0.97",
 ])
