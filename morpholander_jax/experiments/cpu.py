@@ -1,4 +1,5 @@
-"""`make train` on a CPU: the scenario mix, sized to finish within 15 minutes on 2 cores.
+"""`make train` on a CPU: the scenario mix, sized for 2 cores (11 minutes on an Intel Xeon, 19 on
+an AMD EPYC).
 
 `mix` trains all three of the protocol's experiments in one batch (every third world rough and
 `uneven`, the flat ones `even` or `relocated` at each reset): on seed 0 it landed nearer the
@@ -21,8 +22,8 @@ would cost no compilation; `make sweep` compares hold stages and air-start sched
 worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training step
 takes 1280 of them (300 training steps in the run), which learned faster than larger batches
 (docs/decisions.md). The trainer shards the worlds over one XLA CPU device per core
-(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES): about 720 env steps/s on 2 cores for
-`mix` (the rough worlds' terrain contacts cost most), 1.2-1.5e3 for `even` alone.
+(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES): about 720 (Intel Xeon) or 470 (AMD EPYC)
+env steps/s on 2 cores for `mix` (the rough worlds' terrain contacts cost most), 1.2-1.5e3 for `even` alone.
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
