@@ -1,5 +1,5 @@
-"""`make train` on a CPU: the scenario mix, sized for 2 cores (11 minutes on an Intel Xeon, 19 on
-an AMD EPYC).
+"""`make train` on a CPU: the scenario mix, sized for 2 cores (its time on two CPU models:
+docs/training.md).
 
 `mix` trains all three of the protocol's experiments in one batch (every third world rough and
 `uneven`, the flat ones `even` or `relocated` at each reset): on seed 0 it landed nearer the
@@ -12,9 +12,8 @@ land and crash less (docs/decisions.md).
 
 The policy evaluated, kept as best and exported is the moving average of the trained
 policy's weights (`ppo.policy_ema=0.97`, about the last 33 training steps): the trained policy
-swings between landing and crashing from one training step to the next, and on seeds 0-2 (one
-2-core machine) the average lands `even` 23 / 29 / 30 of 32 with 1 / 2 / 1 of 16 trials crashed
-where the trained policy lands 11 / 13 / 25 with 4 / 11 / 3 (docs/decisions.md).
+swings between landing and crashing from one training step to the next, and on seeds 0-2 the
+average lands more followers with fewer crashes (docs/decisions.md).
 
 One curriculum stage (land; 30 % of its episodes start hovering near the pad,
 `env.task.air_start_fraction` of the `even` and `uneven` ones). Every stage runs in one compiled program, so a hold stage
@@ -22,8 +21,8 @@ would cost no compilation; `make sweep` compares hold stages and air-start sched
 worlds and short unrolls: the CPU's env steps are the scarce resource, so each PPO training step
 takes 1280 of them (300 training steps in the run), which learned faster than larger batches
 (docs/decisions.md). The trainer shards the worlds over one XLA CPU device per core
-(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES): about 720 (Intel Xeon) or 470 (AMD EPYC)
-env steps/s on 2 cores for `mix` (the rough worlds' terrain contacts cost most), 1.2-1.5e3 for `even` alone.
+(`python -m morpholander_jax` sets JAX_NUM_CPU_DEVICES): `mix` is slower than `even` alone (the rough
+worlds' terrain contacts cost most).
 """
 from morpholander_jax.config import override
 from morpholander_jax.train.config import TrainConfig
