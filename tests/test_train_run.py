@@ -10,13 +10,12 @@ that are killed or signalled) or in this process (whose programs are compiled al
 finish them here. The subprocesses share a persistent compilation cache of this module's own.
 The reference run writes its programs there (it only writes: the cache is new, and it is off
 again in this process once the run ends, since reading cached CPU executables in-process has
-segfaulted, conftest.py); the first subprocess (the SIGKILL test's) reads those whose text is
-the same in both processes (the evaluation) and adds the training epoch, whose nested functions
-jax numbers by what the process traced before; the later ones read everything, so that none is
-killed while jax writes an entry (it writes them in place).
+segfaulted, conftest.py), and the subprocesses read them: a fresh run traces the carry's shapes
+as a resume does, so that both lower the training epoch to the same text (train/run.py).
 """
 import json
 import os
+import pathlib
 import shutil
 import signal
 import subprocess
@@ -239,6 +238,9 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     proc.wait()
     log = proc.stdout.read()
     assert "compiling the training epoch" in log  # the phases are told apart
+    if not CACHE:  # the module's own cache: the resume read the epoch that the reference run compiled
+        epochs = sorted(p.name for p in pathlib.Path(CHILD_ENV["JAX_COMPILATION_CACHE_DIR"]).glob("jit__epoch_one-*"))
+        assert len(epochs) == 1, epochs
     assert not (out / "final.json").exists()
     for s in STEPS[:4]:  # the other process computed what this one did
         assert _same(_state(out, s), _state(out_a, s)), s

@@ -261,6 +261,10 @@ def _train(run: _Run, resume: bool, progress: Progress, stop: StopRequests) -> N
     progress.bar.update(run.step())
     if carry is None:
         carry = run.fresh()
+        # jax numbers the epoch's nested functions by what the process traced before; tracing
+        # the carry's shapes as `restore` does makes a resume lower the epoch to the same text,
+        # so a persistent compilation cache that this run fills serves its resumes.
+        run.trainer.carry_shapes(run.stage(), run.hyper)
     stage = run.stage()
     run.trainer.prepare(stage, carry, run.hyper)
     if not run.epochs and run.last.get("step") != run.step():  # the initial evaluation, or one lost with its process

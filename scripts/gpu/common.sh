@@ -16,6 +16,9 @@ if [ -n "${WHEELS:-}" ]; then
   "$PY" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site "$WHEELS"/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
 fi
+# a persistent compilation cache in the machine's /tmp: a RESUME=1 job on the same machine reads
+# the programs that the job before it compiled (docs/training.md)
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache}
 # shorter GPU compiles: no autotuning of the (small) matmuls; its effect is not yet measured
 export XLA_FLAGS=${XLA_FLAGS:---xla_gpu_autotune_level=0}
 END=${END:-560}
