@@ -214,24 +214,24 @@ def test_resume_of_a_finished_run_changes_nothing(run_a):
 
 @pytest.mark.timeout(2700)
 def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
-    """A copy of the run cut back to its checkpoint at STEPS[1] (with the row of STEPS[2] logged
-    but not checkpointed, as a kill between the two leaves it) resumes in a subprocess, which is
-    SIGKILLed once it saved STEPS[3]; this process finishes it. Each checkpoint equals the
-    uninterrupted run's bit for bit, every evaluation has one row, and wall_s adds up."""
+    """A copy of the run cut back to its checkpoint at STEPS[-4] (with the row of STEPS[-3]
+    logged but not checkpointed, as a kill between the two leaves it) resumes in a subprocess,
+    which is SIGKILLed once it saved STEPS[-2]; this process finishes it. Each checkpoint equals
+    the uninterrupted run's bit for bit, every evaluation has one row, and wall_s adds up."""
     out_a, summary_a, _, _ = run_a
     out = tmp_path / "b"
     shutil.copytree(out_a, out)
     ck = Checkpoints(out / "checkpoints")
-    for s in STEPS[2:]:
+    for s in STEPS[-3:]:
         ck._manager.delete(s)
     ck.close()
     (out / "final.json").unlink()
     rows_a = read_metrics(out_a / "metrics.jsonl")
-    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows_a[:3]))
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows_a[:len(STEPS) - 2]))
 
     proc = _cli("--resume", str(out))
     deadline = time.time() + 2400
-    while time.time() < deadline and proc.poll() is None and not (out / "checkpoints" / str(STEPS[3])).exists():
+    while time.time() < deadline and proc.poll() is None and not (out / "checkpoints" / str(STEPS[-2])).exists():
         time.sleep(0.1)
     assert proc.poll() is None, proc.stdout.read()
     proc.send_signal(signal.SIGKILL)
@@ -242,7 +242,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
         epochs = sorted(p.name for p in pathlib.Path(CHILD_ENV["JAX_COMPILATION_CACHE_DIR"]).glob("jit__epoch_one-*"))
         assert len(epochs) == 1, epochs
     assert not (out / "final.json").exists()
-    for s in STEPS[:4]:  # the other process computed what this one did
+    for s in STEPS[:-1]:  # the other process computed what this one did
         assert _same(_state(out, s), _state(out_a, s)), s
 
     summary = train_run.train(CFG, out, resume=True, show_progress=False)
@@ -254,7 +254,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
             {k: v for k, v in ra.items() if k.startswith("eval/episode")}
         assert r.get("training/total_loss") == ra.get("training/total_loss")
     ck = Checkpoints(out / "checkpoints")
-    assert summary["wall_s"] >= ck.meta(STEPS[3])["wall_s"] > ck.meta(STEPS[1])["wall_s"]
+    assert summary["wall_s"] >= ck.meta(STEPS[-2])["wall_s"] > ck.meta(STEPS[-4])["wall_s"]
     ck.close()
     assert all(a["wall_s"] < b["wall_s"] for a, b in zip(rows, rows[1:]))
     assert summary["final_metrics"]["eval/episode_reward"] == summary_a["final_metrics"]["eval/episode_reward"]
