@@ -219,13 +219,7 @@ def test_sigkill_then_resume_continues_exactly(run_a, tmp_path):
     which is SIGKILLed once it saved STEPS[-2]; this process finishes it. Each checkpoint equals
     the uninterrupted run's bit for bit, every evaluation has one row, and wall_s adds up."""
     out_a, summary_a, _, _ = run_a
-    out = tmp_path / "b"
-    shutil.copytree(out_a, out)
-    ck = Checkpoints(out / "checkpoints")
-    for s in STEPS[-3:]:
-        ck._manager.delete(s)
-    ck.close()
-    (out / "final.json").unlink()
+    out = _cut_back(out_a, tmp_path / "b", len(STEPS) - 4)
     rows_a = read_metrics(out_a / "metrics.jsonl")
     (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows_a[:len(STEPS) - 2]))
 
