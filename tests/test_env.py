@@ -184,7 +184,7 @@ def test_reward_terms_by_hand():
     cfg = RewardConfig(distance=1.0, velocity=0.5, acceleration=0.1, effort=0.2, proximity=2.0, proximity_radius=0.05,
                        approach=3.0, below_scale=1.0, approach_speed=10.0, precision=4.0, precision_radius=0.01,
                        tracking=1.5, tracking_radius=0.1, separation=2.0, separation_radius=0.2, landed=10.0,
-                       centred=30.0, centred_radius=0.02,
+                       centred=30.0, centred_radius=0.02, pinpoint=8.0, pinpoint_radius=0.01,
                        crashed=50.0)
     terms = reward_terms(weights_of(cfg), cfg, _inputs())
     np.testing.assert_allclose(terms["distance"], -(0.5 + 0.03), rtol=1e-6)
@@ -208,6 +208,7 @@ def test_reward_terms_by_hand():
     hovering = reward_terms(weights_of(cfg), cfg, _inputs(hover=jnp.array(1.0)))
     np.testing.assert_allclose(hovering["tracking"], 1.5 * (np.exp(-5.0) + np.exp(-0.3)), rtol=1e-6)
     assert float(terms["landed"]) == 0.0 and float(terms["centred"]) == 0.0 and float(terms["crashed"]) == 0.0
+    assert float(terms["pinpoint"]) == 0.0
     assert float(terms["separation"]) == 0.0  # 1 m apart, beyond separation_radius
     # 15 cm apart: each pays 1 - 0.15 / 0.2 = 0.25; the one down on its pad (not flying) pays none
     close = _inputs(pos=jnp.array([[0.0, 0.0, 0.5], [0.09, 0.12, 0.5]]))
@@ -216,13 +217,16 @@ def test_reward_terms_by_hand():
     np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, close)["separation"], -2.0 * 0.25, rtol=1e-5)
     # the second follower lands with no horizontal offset: landed 10 and centred 30 x (1 - 0)
     landing = reward_terms(weights_of(cfg), cfg, _inputs(landed_now=jnp.array([0.0, 1.0])))
-    np.testing.assert_allclose([landing["landed"], landing["centred"]], [10.0, 30.0], rtol=1e-6)
+    np.testing.assert_allclose([landing["landed"], landing["centred"], landing["pinpoint"]], [10.0, 30.0, 8.0], rtol=1e-6)
     # the first, 50 cm off horizontally (beyond centred_radius 2 cm), gets landed only
     off = reward_terms(weights_of(cfg), cfg, _inputs(landed_now=jnp.array([1.0, 0.0])))
     np.testing.assert_allclose([off["landed"], off["centred"]], [10.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(off["pinpoint"], 8.0 * np.exp(-50.0), rtol=1e-6, atol=1e-12)
     # 5 mm off: centred 30 x (1 - 0.005 / 0.02)
     near = _inputs(delta=jnp.zeros((2, 9)).at[1, 0].set(0.005), landed_now=jnp.array([0.0, 1.0]))
     np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, near)["centred"], 30.0 * 0.75, rtol=1e-6)
+    # and pinpoint 8 x exp(-0.005 / 0.01): half a centimetre costs 39 % of it
+    np.testing.assert_allclose(reward_terms(weights_of(cfg), cfg, near)["pinpoint"], 8.0 * np.exp(-0.5), rtol=1e-6)
     crash = reward_terms(weights_of(cfg), cfg, _inputs(crashed=jnp.array(1.0)))
     np.testing.assert_allclose(crash["crashed"], -50.0)  # once, whatever the distance or the time left
     # a follower down on its pad (motors off) earns no per-step term

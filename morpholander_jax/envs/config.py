@@ -121,6 +121,8 @@ class RewardConfig:
     landed: float = 20.0  # once per landing
     centred: float = 20.0  # once per landing, times max(0, 1 - horizontal offset / centred_radius)
     centred_radius: float = 0.06  # m, the offset from the pad's centre beyond which a landing pays landed alone
+    pinpoint: float = 0.0  # once per landing, times exp(-horizontal offset / pinpoint_radius)
+    pinpoint_radius: float = 0.01  # m, e-folding offset of the pinpoint term
     separation: float = 1.0  # per step, weight of -max(0, 1 - d / separation_radius) per other follower
     separation_radius: float = 0.2  # m, centre distance below which two followers pay the separation cost
     crashed: float = 20.0  # once per crash
@@ -132,6 +134,7 @@ class RewardConfig:
         require(self.precision_radius > 0, "precision_radius", "must be > 0")
         require(self.tracking_radius > 0, "tracking_radius", "must be > 0")
         require(self.centred_radius > 0, "centred_radius", "must be > 0")
+        require(self.pinpoint_radius > 0, "pinpoint_radius", "must be > 0")
         require(self.separation_radius > 0, "separation_radius", "must be > 0")
         require(self.below_scale >= 1, "below_scale", f"must be >= 1, got {self.below_scale}")
         require(self.approach_speed > 0, "approach_speed", f"must be > 0, got {self.approach_speed}")
@@ -141,7 +144,7 @@ class RewardConfig:
 # The weights of RewardConfig, named like the terms they weigh (radii, below_scale, approach_speed,
 # approach_time, approach_split are not).
 REWARD_WEIGHTS = ("distance", "velocity", "acceleration", "effort", "proximity", "approach", "precision",
-                  "tracking", "separation", "landed", "centred", "crashed")
+                  "tracking", "separation", "landed", "centred", "pinpoint", "crashed")
 
 
 @dataclasses.dataclass(frozen=True)

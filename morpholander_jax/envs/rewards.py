@@ -28,6 +28,11 @@ Per follower, summed over the followers:
 - centred: once, at the same step, max(0, 1 - its horizontal offset / centred_radius): every
   centimetre nearer the pad's centre pays the same, so that the touchdown point (the motors stop
   there) is worth aiming;
+- pinpoint: once, at the same step, exp(-its horizontal offset / pinpoint_radius): steepest at
+  the centre. Settling over the pad costs the discount on everything the landing pays (at 0.99
+  a quarter of a second, 12 steps, costs 11 %), while `centred` pays 3.3 per cm of its 6 cm
+  radius, so a follower that flies in sets down where its momentum leaves it; a 1-cm pinpoint
+  pays most for the last centimetre, where the follower is aiming;
 - separation: per step, -max(0, 1 - d / separation_radius) for each other follower at distance
   d (centres): a cost that rises before two hulls meet, so that the followers, whose paths
   cross, learn to keep apart before the collision ends the episode;
@@ -123,6 +128,7 @@ def raw_terms(cfg: RewardConfig, x: RewardInputs) -> dict[str, jax.Array]:
     terms = {name: jnp.sum(x.flying * value) for name, value in per_step.items()}
     terms["landed"] = jnp.sum(x.landed_now)
     terms["centred"] = jnp.sum(x.landed_now * jnp.maximum(1.0 - horizontal / cfg.centred_radius, 0.0))
+    terms["pinpoint"] = jnp.sum(x.landed_now * jnp.exp(-horizontal / cfg.pinpoint_radius))
     terms["crashed"] = -x.crashed
     return terms
 
