@@ -8,7 +8,8 @@ import pytest
 
 from morpholander_jax.leader import LegGeometry, leg_fk, leg_ik
 from morpholander_jax.leader.levelling import (LevellingConfig, foot_lift, init_levelling, leg_targets,
-                                               levelling_step, shoulder_load, update_setpoint)
+                                               levelling_step, revert_decision, shoulder_load,
+                                               update_setpoint)
 from morpholander_jax.sim import scene
 
 CFG = LevellingConfig(start_time=0.0)
@@ -119,6 +120,42 @@ def test_tilt_gate_skips_decisions_while_level():
     off = dataclasses.replace(cfg, tilt_gate=0.0)
     literal = levelling_step(off, HZ, init_levelling(off), load, 0.0, 0.0)
     assert [float(level.x[0]), float(tilted.x[0]), float(literal.x[0])] == [0.0, 10.0, 10.0]
+
+
+def test_tilt_revert_moves_one_leg_and_undoes_what_does_not_level():
+    """tilt_revert by hand: one leg at a time (the deepest in its band), kept if the tilt fell
+    by more than revert_margin, else undone and barred; a kept improvement clears the bars."""
+    cfg = LevellingConfig(start_time=0.0, still_speed=0.0, tilt_revert=True, revert_margin=0.05)
+    load = jnp.array([8.0, 12.0, -6.0, 0.0])  # legs 0 and 1 in the raise band (1 deeper), 2 in the lower band at x = 0
+    state = init_levelling(cfg)
+
+    def decide(state, tilt_deg, load=load):
+        x, last, ref, barred = revert_decision(cfg, state, load, jnp.float32(np.radians(tilt_deg)))
+        return state.replace(x=x, last=last, ref_tilt=ref, barred=barred)
+
+    s1 = decide(state, 2.0)  # leg 1 raised alone (Algorithm 1 would raise legs 0 and 1)
+    np.testing.assert_array_equal(s1.x, [0.0, 10.0, 0.0, 0.0])
+    s2 = decide(s1, 2.5)  # the tilt rose: undone, leg 1's raise barred
+    np.testing.assert_array_equal(s2.x, [0.0, 0.0, 0.0, 0.0])
+    assert np.asarray(s2.barred).tolist() == [[False, False], [True, False], [False, False], [False, False]]
+    s3 = decide(s2, 2.5)  # the next candidate: leg 0
+    np.testing.assert_array_equal(s3.x, [10.0, 0.0, 0.0, 0.0])
+    s4 = decide(s3, 2.47)  # 0.03 deg lower is within the margin: undone as well
+    np.testing.assert_array_equal(s4.x, [0.0, 0.0, 0.0, 0.0])
+    assert bool(s4.barred[0, 0]) and bool(s4.barred[1, 0])
+    s5 = decide(s4, 2.5)  # nothing left to try: settled, nothing moves
+    np.testing.assert_array_equal(s5.x, s4.x)
+    np.testing.assert_array_equal(s5.last, np.zeros(4))
+    # a move that levels is kept and clears the bars
+    kept = decide(decide(init_levelling(cfg), 2.0), 1.0)
+    np.testing.assert_array_equal(kept.x, [0.0, 10.0, 0.0, 0.0])
+    assert not np.any(np.asarray(kept.barred))
+    # through levelling_step: below the tilt gate no decision is made, above it one leg moves
+    step = jax.jit(lambda st, ld, t: levelling_step(cfg, HZ, st, ld, 0.0, t))
+    level = step(init_levelling(cfg), load, np.radians(0.3))
+    tilted = step(init_levelling(cfg), load, np.radians(2.0))
+    np.testing.assert_array_equal(level.x, np.zeros(4))
+    np.testing.assert_array_equal(tilted.x, [0.0, 10.0, 0.0, 0.0])
 
 
 def test_foot_lift_in_metres():

@@ -37,6 +37,20 @@ class LevellingConfig:
     # the gate off a level leader raises every foot to x_max and sinks 10 cm, in MJX and in C
     # MuJoCo alike (the same set-points after the relocated glide on flat ground).
     tilt_gate: float = 0.5
+    # Trial and revert (default off: Algorithm 1 as above). On a rough terrain the leader mostly
+    # balances on one diagonal pair of feet (its centre of mass lies on that diagonal), both read
+    # the raise band and the other pair the lower band, so Algorithm 1 moves two to four legs by
+    # 0.5-1 cm at once, far more than the mm the feet mismatch: the base flips onto the other
+    # diagonal and the set-points climb without levelling. With `tilt_revert` on, a decision
+    # moves at most one leg: the one Algorithm 1 would move whose load lies deepest in its band
+    # (a raise before a lowering at equal depth); the next decision (still and tilted, as
+    # every decision) keeps the move if the tilt fell by more than `revert_margin` deg (< 0: rose
+    # by less than -revert_margin, so a foot of a pair on a step may rise before its partner)
+    # and otherwise undoes it and bars that leg's move in that direction until a move improves
+    # the tilt by |revert_margin| (a kept move that did not bars its own reverse). When no move
+    # is left the leader has settled.
+    tilt_revert: bool = False
+    revert_margin: float = 0.05  # deg
     sample_period: float = 0.05  # s (paper: load read every 0.05 s)
     window: float = 0.15  # s (paper: averaged over the last 0.15 s)
     raise_band: tuple[float, float] = (5.0, 15.0)  # % of stall torque
@@ -72,6 +86,10 @@ class LevellingState:
     x: jax.Array  # [4] set-points in [0, x_max]
     samples: jax.Array  # [4, window_samples] last load samples, % of stall
     tick: jax.Array  # int32 physics ticks since reset
+    # tilt_revert's memory (unused while it is off)
+    last: jax.Array  # [4] the pending move of each leg (at most one nonzero), in segments
+    ref_tilt: jax.Array  # [] tilt (rad) before the pending move
+    barred: jax.Array  # [4, 2] bool: moves (raise, lower) undone since the last kept move
 
 
 def init_levelling(cfg: LevellingConfig, x0: float = 0.0) -> LevellingState:
@@ -79,6 +97,9 @@ def init_levelling(cfg: LevellingConfig, x0: float = 0.0) -> LevellingState:
         x=jnp.full((4,), x0, jnp.float32),
         samples=jnp.zeros((4, cfg.window_samples()), jnp.float32),
         tick=jnp.zeros((), jnp.int32),
+        last=jnp.zeros((4,), jnp.float32),
+        ref_tilt=jnp.zeros((), jnp.float32),
+        barred=jnp.zeros((4, 2), bool),
     )
 
 
@@ -117,8 +138,46 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     # Average only the samples taken so far, so the first decisions see real loads, not zeros.
     mask = jnp.arange(samples.shape[1]) >= samples.shape[1] - filled
     mean = jnp.sum(jnp.where(mask, samples, 0.0), axis=1) / filled
-    x = jnp.where(sample & active & still & tilted & cfg.enabled, update_setpoint(cfg, state.x, mean), state.x)
-    return LevellingState(x=x, samples=samples, tick=state.tick + 1)
+    decide = sample & active & still & tilted & cfg.enabled
+    if not cfg.tilt_revert:
+        x = jnp.where(decide, update_setpoint(cfg, state.x, mean), state.x)
+        return state.replace(x=x, samples=samples, tick=state.tick + 1)
+    x, last, ref_tilt, barred = revert_decision(cfg, state, mean, jnp.asarray(tilt, jnp.float32))
+    keep = lambda new, old: jnp.where(decide, new, old)  # noqa: E731
+    return LevellingState(x=keep(x, state.x), samples=samples, tick=state.tick + 1, last=keep(last, state.last),
+                          ref_tilt=keep(ref_tilt, state.ref_tilt), barred=keep(barred, state.barred))
+
+
+def revert_decision(cfg: LevellingConfig, state: LevellingState, load: jax.Array, tilt: jax.Array):
+    """One tilt_revert decision: judge the pending move, or make one single-leg Algorithm-1 move.
+    Returns (x, last, ref_tilt, barred)."""
+    pending = jnp.any(state.last != 0)
+    better = tilt < state.ref_tilt - math.radians(cfg.revert_margin)
+    improved = tilt < state.ref_tilt - math.radians(abs(cfg.revert_margin))
+    # judge: keep (an improving move clears the bars; a kept move that did not improve bars
+    # its own reverse) or undo (bar that leg's move in that direction)
+    undo = pending & ~better
+    bar_now = jnp.stack([state.last > 0, state.last < 0], axis=-1)
+    judged_x = jnp.where(undo, state.x - state.last, state.x)
+    judged_bar = jnp.where(undo, state.barred | bar_now,
+                           jnp.where(improved, jnp.zeros_like(state.barred), state.barred | bar_now[:, ::-1]))
+    # move: Algorithm 1's candidates, deepest in band first
+    up = (load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1]) & (state.x < cfg.x_max) & ~state.barred[:, 0]
+    down = (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1]) & (state.x > 0) & ~state.barred[:, 1]
+    depth_up = jnp.where(up, load - cfg.raise_band[0], -jnp.inf)
+    depth_down = jnp.where(down, cfg.lower_band[1] - load, -jnp.inf)
+    depth = jnp.concatenate([depth_up, depth_down])  # [8]
+    best = jnp.argmax(depth)
+    any_move = jnp.isfinite(depth[best])
+    leg = best % 4
+    step = jnp.where(best < 4, jnp.minimum(cfg.raise_step, cfg.x_max - state.x[leg]),
+                     -jnp.minimum(cfg.lower_step, state.x[leg]))
+    move = jnp.where(any_move & (jnp.arange(4) == leg), step, 0.0)
+    x = jnp.where(pending, judged_x, state.x + move)
+    last = jnp.where(pending, jnp.zeros_like(state.last), move)
+    ref_tilt = jnp.where(pending, state.ref_tilt, tilt)
+    barred = jnp.where(pending, judged_bar, state.barred)
+    return x, last, ref_tilt, barred
 
 
 def foot_lift(cfg: LevellingConfig, x: jax.Array) -> jax.Array:
