@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from morpholander_jax.config import ConfigError
 from morpholander_jax.leader import LegGeometry, leg_fk, leg_ik
 from morpholander_jax.leader.levelling import (LevellingConfig, foot_lift, init_levelling, leg_targets,
                                                levelling_step, revert_decision, shoulder_load,
@@ -156,6 +157,11 @@ def test_tilt_revert_moves_one_leg_and_undoes_what_does_not_level():
     tilted = step(init_levelling(cfg), load, np.radians(2.0))
     np.testing.assert_array_equal(level.x, np.zeros(4))
     np.testing.assert_array_equal(tilted.x, [0.0, 10.0, 0.0, 0.0])
+
+
+def test_tilt_revert_needs_a_margin_of_at_least_zero():
+    with pytest.raises(ConfigError, match="revert_margin"):
+        LevellingConfig(revert_margin=-0.1).validate()
 
 
 def test_foot_lift_in_metres():

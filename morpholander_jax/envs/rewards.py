@@ -31,8 +31,8 @@ Per follower, summed over the followers:
 - pinpoint: once, at the same step, exp(-its horizontal offset / pinpoint_radius): steepest at
   the centre. Settling over the pad costs the discount on everything the landing pays (at 0.99
   a quarter of a second, 12 steps, costs 11 %), while `centred` pays 3.3 per cm of its 6 cm
-  radius, so a follower that flies in sets down where its momentum leaves it; a 1-cm pinpoint
-  pays most for the last centimetre, where the follower is aiming;
+  radius, so a follower that flies in does not settle first; a 1-cm pinpoint pays most for the
+  last centimetre (off by default: at 40 on the GPU it landed farther out, docs/decisions.md);
 - separation: per step, -max(0, 1 - d / separation_radius) for each other follower at distance
   d (centres): a cost that rises before two hulls meet, so that the followers, whose paths
   cross, learn to keep apart before the collision ends the episode;

@@ -44,13 +44,11 @@ class LevellingConfig:
     # diagonal and the set-points climb without levelling. With `tilt_revert` on, a decision
     # moves at most one leg: the one Algorithm 1 would move whose load lies deepest in its band
     # (a raise before a lowering at equal depth); the next decision (still and tilted, as
-    # every decision) keeps the move if the tilt fell by more than `revert_margin` deg (< 0: rose
-    # by less than -revert_margin, so a foot of a pair on a step may rise before its partner)
-    # and otherwise undoes it and bars that leg's move in that direction until a move improves
-    # the tilt by |revert_margin| (a kept move that did not bars its own reverse). When no move
-    # is left the leader has settled.
+    # every decision) keeps the move if the tilt fell by more than `revert_margin` deg, which
+    # lifts every bar, and otherwise undoes it and bars that leg's move in that direction. When
+    # no move is left the leader has settled.
     tilt_revert: bool = False
-    revert_margin: float = 0.05  # deg
+    revert_margin: float = 0.05  # deg, >= 0
     sample_period: float = 0.05  # s (paper: load read every 0.05 s)
     window: float = 0.15  # s (paper: averaged over the last 0.15 s)
     raise_band: tuple[float, float] = (5.0, 15.0)  # % of stall torque
@@ -68,6 +66,7 @@ class LevellingConfig:
         require(self.window >= self.sample_period, "window", "must be >= sample_period")
         require(self.raise_band[0] <= self.raise_band[1], "raise_band", "needs low <= high")
         require(self.lower_band[0] <= self.lower_band[1], "lower_band", "needs low <= high")
+        require(self.revert_margin >= 0, "revert_margin", f"must be >= 0, got {self.revert_margin}")
         require(self.x_max > 0 and self.max_lift >= 0, "x_max", "x_max must be > 0 and max_lift >= 0")
         require(self.stance_depth > self.max_lift, "stance_depth", "must exceed max_lift")
 
@@ -142,25 +141,20 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     if not cfg.tilt_revert:
         x = jnp.where(decide, update_setpoint(cfg, state.x, mean), state.x)
         return state.replace(x=x, samples=samples, tick=state.tick + 1)
-    x, last, ref_tilt, barred = revert_decision(cfg, state, mean, jnp.asarray(tilt, jnp.float32))
-    keep = lambda new, old: jnp.where(decide, new, old)  # noqa: E731
-    return LevellingState(x=keep(x, state.x), samples=samples, tick=state.tick + 1, last=keep(last, state.last),
-                          ref_tilt=keep(ref_tilt, state.ref_tilt), barred=keep(barred, state.barred))
+    decided = revert_decision(cfg, state, mean, jnp.asarray(tilt, jnp.float32))
+    x, last, ref_tilt, barred = (jnp.where(decide, new, old) for new, old in
+                                 zip(decided, (state.x, state.last, state.ref_tilt, state.barred)))
+    return LevellingState(x=x, samples=samples, tick=state.tick + 1, last=last, ref_tilt=ref_tilt, barred=barred)
 
 
 def revert_decision(cfg: LevellingConfig, state: LevellingState, load: jax.Array, tilt: jax.Array):
     """One tilt_revert decision: judge the pending move, or make one single-leg Algorithm-1 move.
     Returns (x, last, ref_tilt, barred)."""
     pending = jnp.any(state.last != 0)
-    better = tilt < state.ref_tilt - math.radians(cfg.revert_margin)
-    improved = tilt < state.ref_tilt - math.radians(abs(cfg.revert_margin))
-    # judge: keep (an improving move clears the bars; a kept move that did not improve bars
-    # its own reverse) or undo (bar that leg's move in that direction)
-    undo = pending & ~better
-    bar_now = jnp.stack([state.last > 0, state.last < 0], axis=-1)
+    # judge: keep (the tilt fell: lift every bar) or undo (bar that leg's move in that direction)
+    undo = pending & ~(tilt < state.ref_tilt - math.radians(cfg.revert_margin))
     judged_x = jnp.where(undo, state.x - state.last, state.x)
-    judged_bar = jnp.where(undo, state.barred | bar_now,
-                           jnp.where(improved, jnp.zeros_like(state.barred), state.barred | bar_now[:, ::-1]))
+    judged_bar = jnp.where(undo, state.barred | jnp.stack([state.last > 0, state.last < 0], axis=-1), False)
     # move: Algorithm 1's candidates, deepest in band first
     up = (load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1]) & (state.x < cfg.x_max) & ~state.barred[:, 0]
     down = (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1]) & (state.x > 0) & ~state.barred[:, 1]
