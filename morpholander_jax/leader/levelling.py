@@ -111,10 +111,16 @@ def shoulder_load(actuator_force: jax.Array, stall_torque: jax.Array) -> jax.Arr
     return -100.0 * actuator_force / stall_torque
 
 
+def in_bands(cfg: LevellingConfig, load: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Algorithm 1's reading of the mean load F [4]: (raise [4], lower [4]) bool, each leg's load
+    within the raise band or the lower band."""
+    return ((load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1]),
+            (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1]))
+
+
 def update_setpoint(cfg: LevellingConfig, x: jax.Array, load: jax.Array) -> jax.Array:
     """One Algorithm-1 decision for each leg: x [4], mean load F [4] -> new x [4]."""
-    up = (load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1])
-    down = (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1])
+    up, down = in_bands(cfg, load)
     x = jnp.where(up, jnp.minimum(x + cfg.raise_step, cfg.x_max), x)
     return jnp.where(down, jnp.maximum(x - cfg.lower_step, 0.0), x)
 
@@ -144,7 +150,7 @@ def levelling_step(cfg: LevellingConfig, physics_hz: int, state: LevellingState,
     decided = revert_decision(cfg, state, mean, jnp.asarray(tilt, jnp.float32))
     x, last, ref_tilt, barred = (jnp.where(decide, new, old) for new, old in
                                  zip(decided, (state.x, state.last, state.ref_tilt, state.barred)))
-    return LevellingState(x=x, samples=samples, tick=state.tick + 1, last=last, ref_tilt=ref_tilt, barred=barred)
+    return state.replace(x=x, samples=samples, tick=state.tick + 1, last=last, ref_tilt=ref_tilt, barred=barred)
 
 
 def revert_decision(cfg: LevellingConfig, state: LevellingState, load: jax.Array, tilt: jax.Array):
@@ -156,8 +162,9 @@ def revert_decision(cfg: LevellingConfig, state: LevellingState, load: jax.Array
     judged_x = jnp.where(undo, state.x - state.last, state.x)
     judged_bar = jnp.where(undo, state.barred | jnp.stack([state.last > 0, state.last < 0], axis=-1), False)
     # move: Algorithm 1's candidates, deepest in band first
-    up = (load >= cfg.raise_band[0]) & (load <= cfg.raise_band[1]) & (state.x < cfg.x_max) & ~state.barred[:, 0]
-    down = (load >= cfg.lower_band[0]) & (load <= cfg.lower_band[1]) & (state.x > 0) & ~state.barred[:, 1]
+    up, down = in_bands(cfg, load)
+    up = up & (state.x < cfg.x_max) & ~state.barred[:, 0]
+    down = down & (state.x > 0) & ~state.barred[:, 1]
     depth_up = jnp.where(up, load - cfg.raise_band[0], -jnp.inf)
     depth_down = jnp.where(down, cfg.lower_band[1] - load, -jnp.inf)
     depth = jnp.concatenate([depth_up, depth_down])  # [8]
